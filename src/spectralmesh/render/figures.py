@@ -37,6 +37,10 @@ def _stack(meshes) -> list[np.ndarray]:
     return [np.asarray(m, dtype=np.float64) for m in meshes]
 
 
+# Pixels per colour bar: gap, bar, tick labels such as 0.00014, and the label written along the bar.
+BAR_W = 120
+
+
 def figure_grid(tiles: Sequence[Sequence[np.ndarray | None]], row_labels: Sequence[str] | None = None,
                 col_labels: Sequence[str] | None = None, title: str | None = None,
                 outlines: Mapping[tuple[int, int], str] | None = None,
@@ -60,7 +64,7 @@ def figure_grid(tiles: Sequence[Sequence[np.ndarray | None]], row_labels: Sequen
     gap = 6
     left = (110 if row_labels is not None else 10) + (28 if row_axis_label else 0)
     top = (10 + (34 if title else 0) + (30 if col_labels is not None else 0) + (26 if col_axis_label else 0))
-    right = 10 + 95 * len(colorbars)
+    right = 10 + BAR_W * len(colorbars)
     bottom = 10
     Wt = left + nc * tw + (nc - 1) * gap + right
     Ht = top + nr * th + (nr - 1) * gap + bottom
@@ -111,15 +115,15 @@ def figure_grid(tiles: Sequence[Sequence[np.ndarray | None]], row_labels: Sequen
                  fontsize=fontsize + 1)
     grid_h = nr * th + (nr - 1) * gap
     for k, sc in enumerate(colorbars):
-        x = left + nc * tw + (nc - 1) * gap + 18 + 95 * k
+        x = left + nc * tw + (nc - 1) * gap + 18 + BAR_W * k
         h = min(grid_h, max(th, 160))
         y = top + (grid_h - h) / 2
         cax = fig.add_axes(box(x, y, 16, h))
         ColorbarBase(cax, cmap=colormaps[sc.cmap], norm=Normalize(sc.vmin, sc.vmax))
         cax.tick_params(labelsize=fontsize - 3)
         cax.yaxis.get_offset_text().set_fontsize(fontsize - 3)
-        if sc.label:
-            cax.set_title(sc.label, fontsize=fontsize - 2, pad=6)
+        if sc.label:  # beside the bar, along it: a title above would be cut at the figure's edge
+            cax.set_ylabel(sc.label, fontsize=fontsize - 2, rotation=90, labelpad=6)
     canvas.draw()
     out = np.asarray(canvas.buffer_rgba())[..., :3].copy()
     if path is not None:
