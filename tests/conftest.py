@@ -62,3 +62,19 @@ def tiny_models(tmp_path_factory, ict_root):
         train(prep, run, preset="tiny", gamma=g, epochs=2, seed=0, device="cpu", progress=False, log=lambda s: None)
         runs[g] = run
     return {"root": root, "data": data, "prep": prep, "runs": runs}
+
+
+@pytest.fixture(scope="session")
+def model_g0(tiny_models):
+    """The tiny gamma = 0 model of ``tiny_models``, loaded once."""
+    from spectralmesh.apps.model import MeshModel
+
+    return MeshModel.load(tiny_models["runs"][0.0])
+
+
+@pytest.fixture(scope="session")
+def model_g1(tiny_models):
+    """The tiny gamma = 1 model of ``tiny_models``, loaded once."""
+    from spectralmesh.apps.model import MeshModel
+
+    return MeshModel.load(tiny_models["runs"][1.0])

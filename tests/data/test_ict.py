@@ -1,4 +1,3 @@
-import hashlib
 import json
 
 import numpy as np
@@ -7,21 +6,14 @@ from spectralmesh.data.ict import load_modes, sample_faces
 from spectralmesh.data.ict_dataset import build_ict_dataset
 from spectralmesh.data.meshset import MeshSet
 from spectralmesh.data.splits import make_split
-
-
-def _digest(folder):
-    h = hashlib.sha256()
-    for p in sorted(folder.iterdir()):
-        h.update(p.name.encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()
+from testkit import folder_digest
 
 
 def test_same_seed_gives_byte_identical_dataset(tmp_path, ict_root):
     a = build_ict_dataset(tmp_path / "a", n=5, seed=3, n_modes=10, src=ict_root, progress=False)
     b = build_ict_dataset(tmp_path / "b", n=5, seed=3, n_modes=10, src=ict_root, progress=False)
     c = build_ict_dataset(tmp_path / "c", n=5, seed=4, n_modes=10, src=ict_root, progress=False)
-    assert _digest(a) == _digest(b) != _digest(c)
+    assert folder_digest(a) == folder_digest(b) != folder_digest(c)
     man = json.loads((a / "manifest.json").read_text())
     assert man["seed"] == 3 and len(man["weights"]) == 5 and "MIT" in man["licence"]
     ms = MeshSet.from_folder(a)

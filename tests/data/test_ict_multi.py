@@ -1,5 +1,4 @@
 """``data ict-multi``: determinism, manifest round trip, band structure, rho, swap, folder rules."""
-import hashlib
 import json
 
 import numpy as np
@@ -8,14 +7,7 @@ import pytest
 from spectralmesh.data import ict_multi as im
 from spectralmesh.data.detail import FAMILIES, FAMILY_NAMES, batched_vertex_normals
 from spectralmesh.errors import SpectralMeshError
-
-
-def _digest(folder):
-    h = hashlib.sha256()
-    for p in sorted(folder.iterdir()):
-        h.update(p.name.encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()
+from testkit import folder_digest
 
 
 def _build(path, ict_root, **kw):
@@ -29,7 +21,7 @@ def test_same_seed_gives_byte_identical_files(tmp_path, ict_root):
     a = _build(tmp_path / "a", ict_root, seed=3)
     b = _build(tmp_path / "b", ict_root, seed=3)
     c = _build(tmp_path / "c", ict_root, seed=4)
-    assert _digest(a) == _digest(b) != _digest(c)
+    assert folder_digest(a) == folder_digest(b) != folder_digest(c)
     names = sorted(p.name for p in a.iterdir())
     assert names == sorted([f"ictmulti_head_{i:04d}.ply" for i in range(6)] + ["manifest.json", "split.json"])
     man = json.loads((a / "manifest.json").read_text())

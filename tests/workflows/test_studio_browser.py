@@ -84,7 +84,7 @@ def studio(request, tmp_path):
     from spectralmesh.workflows.studio_state import StudioState
 
     run = os.environ.get("SPECTRALMESH_STUDIO_MODEL")
-    model = MeshModel.load(run) if run else request.getfixturevalue("studio_model_g0")
+    model = MeshModel.load(run) if run else request.getfixturevalue("model_g0")
     st = StudioState(model, out=tmp_path / "exports")
     s = Studio(st, port=0)
     yield s

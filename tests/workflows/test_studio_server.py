@@ -7,54 +7,22 @@ unchanged, each ignored with a logged line.
 from __future__ import annotations
 
 import logging
-import threading
 import time
 
 import numpy as np
 import pytest
 
 pytest.importorskip("viser")
-websockets_sync = pytest.importorskip("websockets.sync.client")
-msgspec = pytest.importorskip("msgspec")
+pytest.importorskip("websockets.sync.client")
+pytest.importorskip("msgspec")
+pytest.importorskip("zstandard")
 
 
-class PageClient:
-    """A minimal stand-in for the page: connects with viser's subprotocol, drains what the
-    server sends, sends GUI updates."""
+def PageClient(port: int):
+    """What the page speaks (the benchmark's client, spectralmesh.bench.studio.PageClient)."""
+    from spectralmesh.bench.studio import PageClient as Client
 
-    def __init__(self, port: int):
-        import viser
-
-        self.ws = websockets_sync.connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"],
-                                          max_size=None, open_timeout=20)
-        self.frames = 0
-        self.closed = False
-        self._t = threading.Thread(target=self._drain, daemon=True)
-        self._t.start()
-        # viser counts a client as connected after its first camera report
-        self.send({"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.0, 0.0, 3.0],
-                   "fov": 0.6, "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800,
-                   "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 0.0, 1.0]})
-
-    def _drain(self) -> None:
-        try:
-            for _ in self.ws:
-                self.frames += 1
-        except Exception:
-            pass
-        self.closed = True
-
-    def update(self, uuid: str, value) -> None:
-        self.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": value}})
-
-    def send(self, msg) -> None:
-        self.ws.send(msgspec.msgpack.encode(msg))
-
-    def close(self) -> None:
-        try:
-            self.ws.close()
-        except Exception:
-            pass
+    return Client(port, open_timeout=20)
 
 
 def _wait(cond, timeout=30.0) -> bool:
@@ -67,11 +35,11 @@ def _wait(cond, timeout=30.0) -> bool:
 
 
 @pytest.fixture()
-def studio(studio_model_g0, tmp_path):
+def studio(model_g0, tmp_path):
     from spectralmesh.workflows.studio import Studio
     from spectralmesh.workflows.studio_state import StudioState
 
-    st = StudioState(studio_model_g0, out=tmp_path / "exports")
+    st = StudioState(model_g0, out=tmp_path / "exports")
     s = Studio(st, port=0)
     assert s.wait_rendered(0, timeout=60)
     yield s
@@ -136,7 +104,7 @@ def test_bad_messages_never_crash_the_server(studio, caplog):
     page2.close()
 
 
-def test_loopback_default_and_warning_for_other_hosts(studio_model_g0, tmp_path, monkeypatch):
+def test_loopback_default_and_warning_for_other_hosts(model_g0, tmp_path, monkeypatch):
     from spectralmesh.workflows import studio as studio_mod
     from spectralmesh.workflows.studio_state import StudioState
 
@@ -151,7 +119,7 @@ def test_loopback_default_and_warning_for_other_hosts(studio_model_g0, tmp_path,
             self.url = f"http://{host}:{port}"
 
     monkeypatch.setattr(studio_mod, "Studio", FakeStudio)
-    st = StudioState(studio_model_g0, prepared=None, out=tmp_path)
+    st = StudioState(model_g0, prepared=None, out=tmp_path)
     said = []
     studio_mod.run_studio(st, host="0.0.0.0", port=8080, announce=said.append)
     assert made == ["0.0.0.0"] and "WARNING" in said[0] and "0.0.0.0" in said[0]

@@ -12,28 +12,28 @@ from spectralmesh.workflows.studio_state import SLIDER_RANGE, StudioState, direc
 
 
 @pytest.fixture()
-def state_g0(studio_model_g0, tmp_path):
-    return StudioState(studio_model_g0, out=tmp_path / "exports")
+def state_g0(model_g0, tmp_path):
+    return StudioState(model_g0, out=tmp_path / "exports")
 
 
 def _features(model, codes):
     return model.decode_features({b: np.asarray(v)[None] for b, v in codes.items()})
 
 
-def test_library_lists_training_test_meshes_and_samples(state_g0, studio_model_g0):
+def test_library_lists_training_test_meshes_and_samples(state_g0, model_g0):
     st = state_g0
     kinds = {st.library[m].kind for m in st.mesh_ids()}
     assert {"train", "test"} <= kinds
-    assert st.base_id == "train:0" and st.bands == studio_model_g0.bands
+    assert st.base_id == "train:0" and st.bands == model_g0.bands
     assert (st.low_band, st.high_band) == ("low", "high") and st.can_transfer
     # the picked mesh's codes are its encoding; the start is their decode (eq. 9)
     entry = st.library["test:0"]
     assert st.pick("test:0")
-    enc = studio_model_g0.encode(entry.geometry[None])
+    enc = model_g0.encode(entry.geometry[None])
     for b in st.bands:
         np.testing.assert_allclose(st.codes[b], enc[b][0], atol=1e-6)
     np.testing.assert_array_equal(st.current, st.start)
-    np.testing.assert_allclose(st.current, studio_model_g0.decode({b: v[None] for b, v in st.codes.items()})[0],
+    np.testing.assert_allclose(st.current, model_g0.decode({b: v[None] for b, v in st.codes.items()})[0],
                                atol=1e-12, rtol=0)
     mid = st.new_sample()
     assert st.base_id == mid and st.library[mid].kind == "sample" and mid in st.mesh_ids()
@@ -61,10 +61,10 @@ def test_slider_moves_one_coordinate_and_reset_resample(state_g0):
     np.testing.assert_array_equal(st.codes["low"], before["low"])
 
 
-def test_low_move_leaves_high_features_unchanged_at_gamma0(state_g0, studio_model_g0):
+def test_low_move_leaves_high_features_unchanged_at_gamma0(state_g0, model_g0):
     """Section 5: at gamma = 0 the high decoder never sees the low code, so a low-band edit
     changes the mesh only inside the low band (span of U_k, eq. 9); and vice versa."""
-    st, model = state_g0, studio_model_g0
+    st, model = state_g0, model_g0
     assert st.gamma == 0.0
     f0 = _features(model, st.codes)
     st.render()
@@ -86,11 +86,11 @@ def test_low_move_leaves_high_features_unchanged_at_gamma0(state_g0, studio_mode
     assert share["low"] < 1e-8 and share["high"] > 1 - 1e-8
 
 
-def test_gamma1_conditioning_moves_the_other_band(studio_model_g1, tmp_path):
-    st = StudioState(studio_model_g1, out=tmp_path)
-    f0 = _features(studio_model_g1, st.codes)
+def test_gamma1_conditioning_moves_the_other_band(model_g1, tmp_path):
+    st = StudioState(model_g1, out=tmp_path)
+    f0 = _features(model_g1, st.codes)
     assert st.set_slider("low", 0, 2.0)
-    f1 = _features(studio_model_g1, st.codes)
+    f1 = _features(model_g1, st.codes)
     assert not np.array_equal(f1["high"], f0["high"])  # the high decoder is conditioned on Z_low
 
 
@@ -172,7 +172,7 @@ def _decode_cli(run, codes_path, out):
     assert main(["decode", "--model", str(run), str(codes_path), "--out", str(out)]) == 0
 
 
-def test_exports_round_trip_with_decode(state_g0, studio_data, tmp_path):
+def test_exports_round_trip_with_decode(state_g0, tiny_models, tmp_path):
     """Export mesh + codes; `spectralmesh decode` of the codes gives the exported mesh."""
     from spectralmesh.apps.codes_io import load_codes
     from spectralmesh.io import read_mesh
@@ -185,7 +185,7 @@ def test_exports_round_trip_with_decode(state_g0, studio_data, tmp_path):
     assert names == ["edit"]
     for b in st.bands:
         np.testing.assert_allclose(c[b][0], st.codes[b], atol=0)
-    _decode_cli(studio_data["runs"][0.0], codes, tmp_path / "dec")
+    _decode_cli(tiny_models["runs"][0.0], codes, tmp_path / "dec")
     got = read_mesh(tmp_path / "dec" / "edit.ply").vertices
     exp = read_mesh(mesh).vertices
     np.testing.assert_allclose(got, exp, atol=1e-5 * np.abs(exp).max())
@@ -193,12 +193,12 @@ def test_exports_round_trip_with_decode(state_g0, studio_data, tmp_path):
     np.testing.assert_allclose(exp, X, atol=1e-5 * np.abs(exp).max())
 
 
-def test_input_file_in_its_own_pose_round_trips(studio_model_g0, studio_data, tmp_path):
+def test_input_file_in_its_own_pose_round_trips(model_g0, tiny_models, tmp_path):
     """A mesh given as a file (other pose and position) is edited and exported in its own frame."""
     from spectralmesh.cli.studio import read_inputs
     from spectralmesh.io import read_mesh, write_mesh
 
-    model = studio_model_g0
+    model = model_g0
     st0 = StudioState(model, out=tmp_path / "x")
     A = st0.library["test:0"].geometry
     th = 0.4
@@ -216,7 +216,7 @@ def test_input_file_in_its_own_pose_round_trips(studio_model_g0, studio_data, tm
                                atol=1e-5 * np.abs(exp).max())
     assert np.linalg.norm(exp.mean(axis=0) - P.mean(axis=0)) < 0.1 * np.ptp(P, axis=0).max()
     codes_path = st.export_codes()
-    _decode_cli(studio_data["runs"][0.0], codes_path, tmp_path / "dec")
+    _decode_cli(tiny_models["runs"][0.0], codes_path, tmp_path / "dec")
     got = read_mesh(tmp_path / "dec" / f"{codes_path.stem}.ply").vertices
     np.testing.assert_allclose(got, exp, atol=1e-5 * np.abs(exp).max())
     # the exported codes open in the studio again (codes files are inputs too)
@@ -225,11 +225,11 @@ def test_input_file_in_its_own_pose_round_trips(studio_model_g0, studio_data, tm
     np.testing.assert_allclose(st2.current, st.current, atol=1e-9)
 
 
-def test_inputs_checked_against_the_model(studio_model_g0, tmp_path):
+def test_inputs_checked_against_the_model(model_g0, tmp_path):
     from spectralmesh.cli.studio import read_inputs
     from spectralmesh.io import write_mesh
 
-    model = studio_model_g0
+    model = model_g0
     V, F = model.pipeline.mean, model.faces
     write_mesh(tmp_path / "small.ply", V[:-1], F[F.max(axis=1) < len(V) - 1])
     with pytest.raises(SpectralMeshError, match="vertices, the model expects"):
@@ -242,12 +242,12 @@ def test_inputs_checked_against_the_model(studio_model_g0, tmp_path):
         read_inputs([tmp_path / "bad.json"], model)
 
 
-def test_without_prepared_directory(studio_model_g0, tmp_path):
-    st = StudioState(studio_model_g0, prepared=tmp_path / "gone", out=tmp_path)
+def test_without_prepared_directory(model_g0, tmp_path):
+    st = StudioState(model_g0, prepared=tmp_path / "gone", out=tmp_path)
     assert {e.kind for e in st.library.values()} == {"sample"}
     assert st.notes
     assert all(d.n >= 1 for d in st.directions.values())
-    assert st.set_slider("low", 0, 0.5) and st.render().vertices.shape == (studio_model_g0.n_vertices, 3)
+    assert st.set_slider("low", 0, 0.5) and st.render().vertices.shape == (model_g0.n_vertices, 3)
 
 
 def test_directions_helpers():

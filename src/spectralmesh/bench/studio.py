@@ -39,11 +39,13 @@ def _stats(xs: list[float]) -> dict[str, float]:
             "min_ms": round(float(a.min()), 2)}
 
 
-class _Page:
-    """A websocket client speaking viser's page protocol: sends GUI updates, and notes when a
-    window carrying new vertices of ``mesh_name`` arrives."""
+class PageClient:
+    """A websocket client speaking viser's page protocol (what the browser page speaks): sends GUI
+    updates (msgpack), drains what the server sends, counts frames, and, given ``mesh_name``, sets
+    ``got`` when a window carrying new vertices of that scene node arrives. Used by this benchmark
+    and by the studio's server tests (tests/workflows/test_studio_server.py)."""
 
-    def __init__(self, port: int, mesh_name: str):
+    def __init__(self, port: int, mesh_name: str | None = None, open_timeout: float = 30):
         import msgspec
         import viser
         import zstandard
@@ -54,11 +56,13 @@ class _Page:
         self._z = zstandard.ZstdDecompressor()
         self.mesh_name = mesh_name
         self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
-                          open_timeout=30)
+                          open_timeout=open_timeout)
         self.got = threading.Event()
         self.frames = 0
+        self.closed = False
         self._t = threading.Thread(target=self._drain, daemon=True)
         self._t.start()
+        # viser counts a client as connected after its first camera report
         self.send({"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.0, 0.0, 3.0],
                    "fov": 0.6, "near": 0.01, "far": 100.0, "image_height": 600, "image_width": 800,
                    "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 0.0, 1.0]})
@@ -67,16 +71,24 @@ class _Page:
         try:
             for raw in self.ws:
                 self.frames += 1
-                if not isinstance(raw, bytes) or len(raw) < 16:
-                    continue
-                n = int.from_bytes(raw[8:16], "little")
-                inner = self._decode(self._z.decompress(raw[16:16 + n]))
-                for m in inner.get("messages", ()):
-                    if (isinstance(m, dict) and m.get("type") == "SceneNodeUpdateMessage"
-                            and m.get("name") == self.mesh_name and "vertices" in m.get("updates", {})):
-                        self.got.set()
+                if self.mesh_name is not None and self._carries_mesh(raw):
+                    self.got.set()
         except Exception:
             pass
+        self.closed = True
+
+    def _carries_mesh(self, raw) -> bool:
+        if not isinstance(raw, bytes) or len(raw) < 16:
+            return False
+        n = int.from_bytes(raw[8:16], "little")
+        inner = self._decode(self._z.decompress(raw[16:16 + n]))
+        return any(isinstance(m, dict) and m.get("type") == "SceneNodeUpdateMessage"
+                   and m.get("name") == self.mesh_name and "vertices" in m.get("updates", {})
+                   for m in inner.get("messages", ()))
+
+    def update(self, uuid: str, value) -> None:
+        """What the page sends when a widget changes."""
+        self.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": value}})
 
     def send(self, msg) -> None:
         self.ws.send(self._encode(msg))
@@ -91,7 +103,7 @@ class _Page:
 def _moves(studio, n: int) -> tuple[list[float], list[dict]]:
     st = studio.state
     slider = studio.sliders[st.low_band][0]._impl.uuid
-    page = _Page(studio.port, "/studio/mesh")
+    page = PageClient(studio.port, "/studio/mesh")
     try:
         end = time.monotonic() + 30
         while not st.mesh_ids() or page.frames == 0:

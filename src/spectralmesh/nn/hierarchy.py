@@ -39,6 +39,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order, connected_components, shortest_path
 
+from ..cache import cached
 from ..errors import SpectralMeshError
 
 HIERARCHY_VERSION = 2
@@ -311,17 +312,5 @@ def get_hierarchy(faces: np.ndarray, n_vertices: int, n_levels: int = 5, n_laten
                   radius=radius, version=HIERARCHY_VERSION)
     key = hierarchy_key(np.asarray(faces), **params)
     path = Path(cache_dir or default_cache_dir()) / "hierarchy" / f"{key}.safetensors"
-    if use_cache and path.is_file():
-        try:
-            h = load_hierarchy(path)
-            if h.key == key:
-                return h
-        except Exception:  # a corrupt cache entry is rebuilt
-            pass
-    h = build_hierarchy(faces, n_vertices, n_levels, n_latent, stride, radius)
-    if use_cache:
-        try:
-            save_hierarchy(h, path)
-        except OSError:
-            pass  # read-only cache: still usable
-    return h
+    return cached(path, build=lambda: build_hierarchy(faces, n_vertices, n_levels, n_latent, stride, radius),
+                  load=load_hierarchy, save=save_hierarchy, valid=lambda h: h.key == key, use_cache=use_cache)

@@ -17,42 +17,28 @@ from __future__ import annotations
 import json
 from abc import ABC, abstractmethod
 from pathlib import Path
-from typing import Any, Callable, ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
 from ..errors import SpectralMeshError
+from ..registry import Registry
 
-__all__ = ["Representation", "register", "get_representation", "available_representations",
+__all__ = ["Representation", "REPRESENTATIONS", "register", "get_representation", "available_representations",
            "representation_from_state", "load_representation"]
 
 _FORMAT = "spectralmesh.representation/1"
-_REGISTRY: dict[str, type["Representation"]] = {}
-
-
-def register(name: str) -> Callable[[type["Representation"]], type["Representation"]]:
-    """Class decorator: make a representation available as ``get_representation(name)``."""
-
-    def deco(cls: type[Representation]) -> type[Representation]:
-        if name in _REGISTRY and _REGISTRY[name] is not cls:
-            raise SpectralMeshError(f"representation {name!r} registered twice")
-        cls.name = name
-        _REGISTRY[name] = cls
-        return cls
-
-    return deco
+REPRESENTATIONS: Registry = Registry("representation")
+register = REPRESENTATIONS.register  # class decorator: ``@register("name")``
 
 
 def available_representations() -> list[str]:
-    return sorted(_REGISTRY)
+    return REPRESENTATIONS.names()
 
 
 def get_representation(name: str, **config: Any) -> "Representation":
     """A new (unfitted) representation by registry name, e.g. ``get_representation("dr_norm")``."""
-    if name not in _REGISTRY:
-        names = ", ".join(available_representations())
-        raise SpectralMeshError(f"unknown representation {name!r} (choose from {names})")
-    return _REGISTRY[name](**config)
+    return REPRESENTATIONS.get(name)(**config)
 
 
 def _batch(P: np.ndarray, n: int | None, c: int, what: str) -> tuple[np.ndarray, bool]:
@@ -213,7 +199,7 @@ class Representation(ABC):
         """Rebuild a fitted representation from :meth:`state_dict` output (any registered class)."""
         cfg = dict(config)
         name = cfg.pop("name", cls.name)
-        klass = _REGISTRY.get(name)
+        klass = REPRESENTATIONS.find(name)
         if klass is None:
             raise SpectralMeshError(f"unknown representation {name!r} in state")
         if cls is not Representation and not issubclass(klass, cls):

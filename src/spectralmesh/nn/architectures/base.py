@@ -45,41 +45,28 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from pathlib import Path
-from typing import Any, Callable, ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from torch import nn
 
 from ...errors import SpectralMeshError
+from ...registry import Registry
 
-__all__ = ["Architecture", "register_architecture", "get_architecture", "available_architectures",
+__all__ = ["Architecture", "ARCHITECTURES", "register_architecture", "get_architecture", "available_architectures",
            "parameter_count"]
 
-_REGISTRY: dict[str, type["Architecture"]] = {}
-
-
-def register_architecture(name: str) -> Callable[[type["Architecture"]], type["Architecture"]]:
-    """Class decorator: make an architecture available as ``get_architecture(name)``."""
-
-    def deco(cls: type[Architecture]) -> type[Architecture]:
-        if name in _REGISTRY and _REGISTRY[name] is not cls:
-            raise SpectralMeshError(f"architecture {name!r} registered twice")
-        cls.name = name
-        _REGISTRY[name] = cls
-        return cls
-
-    return deco
+ARCHITECTURES: Registry = Registry("architecture")
+register_architecture = ARCHITECTURES.register  # class decorator: ``@register_architecture("name")``
 
 
 def available_architectures() -> list[str]:
-    return sorted(_REGISTRY)
+    return ARCHITECTURES.names()
 
 
 def get_architecture(name: str) -> "Architecture":
     """The architecture registered as ``name`` (e.g. ``get_architecture("spiralnet")``)."""
-    if name not in _REGISTRY:
-        raise SpectralMeshError(f"unknown architecture {name!r} (choose from {', '.join(available_architectures())})")
-    return _REGISTRY[name]()
+    return ARCHITECTURES.get(name)()
 
 
 def parameter_count(module: nn.Module) -> int:

@@ -28,6 +28,7 @@ from typing import ClassVar
 import numpy as np
 from torch import nn
 
+from ...cache import cached
 from ...errors import SpectralMeshError
 from ..hierarchy import Hierarchy, default_cache_dir, get_hierarchy, load_hierarchy, save_hierarchy
 from ..resample import DOWN_RULES, UP_RULES, Resample, Sampling, down_sampling, up_sampling
@@ -167,24 +168,16 @@ class PooledArchitecture(Architecture):
             hs.update(np.ascontiguousarray(v, dtype=np.float64).tobytes())
         key = hs.hexdigest()
         path = Path(cache_dir or default_cache_dir()) / "architecture" / f"{key}.safetensors"
-        if use_cache and path.is_file():
-            try:
-                art = _load_tables(path, h)
-                if art.key == key and art.architecture == self.name:
-                    return art
-            except Exception:  # a corrupt cache entry is rebuilt
-                pass
-        edges = [mesh_edges(faces)] + [lv.coarse_edges for lv in h.levels[:-1]]
-        art = GraphArtifacts(architecture=self.name, hierarchy=h, edges=edges,
-                             down=[down_sampling(lv, o["down"]) for lv in h.levels],
-                             up=[up_sampling(lv, o["up"]) for lv in h.levels], params=params, key=key)
-        art.spirals = self.build_spirals(art, faces, v, o)
-        if use_cache:
-            try:
-                _save_tables(art, path)
-            except OSError:
-                pass  # read-only cache: still usable
-        return art
+        def build() -> GraphArtifacts:
+            edges = [mesh_edges(faces)] + [lv.coarse_edges for lv in h.levels[:-1]]
+            art = GraphArtifacts(architecture=self.name, hierarchy=h, edges=edges,
+                                 down=[down_sampling(lv, o["down"]) for lv in h.levels],
+                                 up=[up_sampling(lv, o["up"]) for lv in h.levels], params=params, key=key)
+            art.spirals = self.build_spirals(art, faces, v, o)
+            return art
+
+        return cached(path, build=build, load=lambda p: _load_tables(p, h), save=_save_tables,
+                      valid=lambda art: art.key == key and art.architecture == self.name, use_cache=use_cache)
 
     def build_spirals(self, art: GraphArtifacts, faces: np.ndarray, vertices: np.ndarray | None,
                       options: dict) -> list[np.ndarray] | None:

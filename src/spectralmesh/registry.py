@@ -1,0 +1,55 @@
+"""Name -> class registries, the package's extension points (docs/ARCHITECTURE.md).
+
+Representations (``representations/base.py``) and architectures (``nn/architectures/base.py``)
+each keep one :class:`Registry`; a plug-in is one file whose class carries
+``@registry.register("name")``. The registry sets ``cls.name``, refuses a second class under a
+name already taken (two files claiming one name is a packaging error, not an override), and
+answers an unknown name with the list of known ones, so a typo on the command line is one line.
+"""
+from __future__ import annotations
+
+from typing import Callable, Generic, Iterator, TypeVar
+
+from .errors import SpectralMeshError
+
+__all__ = ["Registry"]
+
+T = TypeVar("T", bound=type)
+
+
+class Registry(Generic[T]):
+    """Classes of one kind (``kind`` is the word used in messages, e.g. "architecture")."""
+
+    def __init__(self, kind: str):
+        self.kind = kind
+        self._classes: dict[str, T] = {}
+
+    def register(self, name: str) -> Callable[[T], T]:
+        """Class decorator: make ``cls`` available as ``self.get(name)``."""
+
+        def deco(cls: T) -> T:
+            if name in self._classes and self._classes[name] is not cls:
+                raise SpectralMeshError(f"{self.kind} {name!r} registered twice")
+            cls.name = name
+            self._classes[name] = cls
+            return cls
+
+        return deco
+
+    def names(self) -> list[str]:
+        return sorted(self._classes)
+
+    def get(self, name: str) -> T:
+        """The class registered as ``name``; an unknown name is a one-line error listing the known ones."""
+        if name not in self._classes:
+            raise SpectralMeshError(f"unknown {self.kind} {name!r} (choose from {', '.join(self.names())})")
+        return self._classes[name]
+
+    def find(self, name: str) -> T | None:
+        return self._classes.get(name)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._classes
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names())
