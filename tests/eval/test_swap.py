@@ -44,3 +44,32 @@ def test_band_swap_scores(multi):
     assert s0["n"] == 3 and s0["leak_high_to_low"] < 1e-6 and s0["leak_low_to_high"] < 1e-6
     for s in (s0, s1):
         assert s["swap"]["l1_x1e3"] > 0 and s["reconstruct_truth"]["l1_x1e3"] > 0
+
+
+def test_detail_transferred_on_hand_cases():
+    from spectralmesh.eval.swap import detail_transferred
+
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(4, 10, 3))
+    T = A + rng.normal(scale=0.01, size=A.shape)
+    R = A + rng.normal(scale=0.1, size=A.shape)  # the model's reconstruction of A, with its own error
+    d = T - A
+    S = np.stack([R[0] + d[0], R[1], R[2] - d[2], R[3] + 0.5 * d[3]])
+    tau = detail_transferred(S, R, A, T)
+    assert np.allclose(tau, [1.0, 0.0, -1.0, 0.5])
+    # a change orthogonal to the true one transfers nothing
+    o = rng.normal(size=(10, 3))
+    o -= (o * d[0]).sum() / (d[0] * d[0]).sum() * d[0]
+    assert abs(detail_transferred(R[:1] + o, R[:1], A[:1], T[:1])[0]) < 1e-12
+    # identical detail: undefined
+    assert np.isnan(detail_transferred(S[:1], R[:1], A[:1], A[:1])[0])
+
+
+def test_detail_transferred_in_the_scores(multi):
+    from spectralmesh.apps.model import MeshModel
+    from spectralmesh.eval.swap import band_swap_scores
+    from spectralmesh.prepared import split_names
+
+    names = split_names(multi["prep"], "train")[:3]
+    s = band_swap_scores(MeshModel.load(multi["runs"][1.0]), multi["data"], names)
+    assert np.isfinite(s["detail_transferred"])

@@ -11,6 +11,18 @@ next to it the plain reconstruction error of A and of T itself (the error a perf
 still have: the model's reconstruction error of such a mesh); and the leakage of
 :func:`spectralmesh.apps.disentangle.swap_leakage` (how much a high-code swap moves the low band
 relative to a low-code swap, and the reverse).
+
+The swap error is dominated by the model's error on the low band, so it cannot tell a swap that
+moved the detail from one that did nothing (both land ~equally close to T when the detail is
+small). Hence also the **detail transferred**, per pair
+
+    tau = <S - R_A, T - A> / ||T - A||^2          (sums over vertices and coordinates)
+
+with S the swap, R_A the reconstruction of A, all in the model frame: the share of the true
+change (B's detail in place of A's) that the swap adds to A's reconstruction, along that change.
+tau = 1: the detail moved exactly; 0: the swap changed nothing in that direction (or changed
+something unrelated); negative: away from the truth. Reported as the mean over the pairs; it is
+undefined (NaN, left out of the mean) for a pair with identical detail.
 """
 from __future__ import annotations
 
@@ -49,6 +61,18 @@ def swap_truth(dataset: str | Path, pairs: list[tuple[str, str]]) -> tuple[np.nd
     return A, B, T
 
 
+def detail_transferred(S: np.ndarray, R_A: np.ndarray, A: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """tau per pair (see the module docstring): (B, N, 3) arrays in one frame -> (B,)."""
+    d = (T - A).reshape(len(T), -1)
+    moved = (S - R_A).reshape(len(S), -1)
+    den = np.einsum("bi,bi->b", d, d)
+    num = np.einsum("bi,bi->b", moved, d)
+    out = np.full(len(d), np.nan)
+    ok = den > 0
+    out[ok] = num[ok] / den[ok]
+    return out
+
+
 def band_swap_scores(model, dataset: str | Path, names: list[str], n_pairs: int | None = None) -> dict:
     """Swap error vs the truth, reconstruction errors and leakage for one model (see module doc)."""
     from ..apps.disentangle import swap_leakage
@@ -63,13 +87,16 @@ def band_swap_scores(model, dataset: str | Path, names: list[str], n_pairs: int 
     Ta, _ = fr.align(T)
     S = transfer(model, Aa, Ba)
     swap = score_reconstructions(S, Ta, model.faces)
-    rec_a = score_reconstructions(model.reconstruct(Aa), Aa, model.faces)
+    Ra = model.reconstruct(Aa)
+    rec_a = score_reconstructions(Ra, Aa, model.faces)
+    tau = detail_transferred(S, Ra, Aa, Ta)
     rec_t = score_reconstructions(model.reconstruct(Ta), Ta, model.faces)
     leak = swap_leakage(model, Aa, Ba)
     keys = ("l1_x1e3", "dame_x1e2", "dihedral_x1e2")
     return {"pairs": [list(p) for p in pairs], "n": len(pairs),
             "swap": {k: swap[k] for k in keys}, "reconstruct_A": {k: rec_a[k] for k in keys},
             "reconstruct_truth": {k: rec_t[k] for k in keys},
+            "detail_transferred": float(np.nanmean(tau)) if np.isfinite(tau).any() else None,
             "leak_high_to_low": float(np.mean(leak["leak_high_to_low"])),
             "leak_low_to_high": float(np.mean(leak["leak_low_to_high"])),
             "per_pair_swap_l1_x1e3": swap["per_mesh_l1_x1e3"]}

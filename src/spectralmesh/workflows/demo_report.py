@@ -117,7 +117,8 @@ def write_demo_report(cfg, prepared: Path, runs: dict[float, Path], single: Path
         rep.text("Test pairs (A, B): decode [Z_high(B) | Z_low(A)] and compare with the generator's mesh of A's identity "
                  "and expression with B's wrinkles and pores; beside it the reconstruction error of that true mesh; "
                  "leakage: the other band's change when one band's code is swapped, relative to swapping that band's "
-                 "own code (0 = none).", cls="note")
+                 "own code (0 = none); detail transferred: the share of the true change T - A that the swap adds to A's "
+                 "reconstruction (1 = the detail moved exactly, 0 = not at all).", cls="note")
         names = split_names(prepared, "test")
         srows, swaps = [], {}
         for g, m in models.items():
@@ -125,9 +126,9 @@ def write_demo_report(cfg, prepared: Path, runs: dict[float, Path], single: Path
             swaps[f"gamma={g:g}"] = r
             srows.append([f"spectral gamma={g:g}", r["swap"]["l1_x1e3"], r["swap"]["dame_x1e2"],
                           r["reconstruct_truth"]["l1_x1e3"], r["reconstruct_truth"]["dame_x1e2"],
-                          r["leak_high_to_low"], r["leak_low_to_high"]])
+                          "—" if r["detail_transferred"] is None else r["detail_transferred"], r["leak_high_to_low"], r["leak_low_to_high"]])
         rep.table(["model", "swap L1 x1e-3", "swap DAME* x1e-2", "rec. of truth L1", "rec. of truth DAME*",
-                   "leak high→low", "leak low→high"], srows, fmt="{:.3f}")
+                   "detail transferred", "leak high→low", "leak low→high"], srows, fmt="{:.3f}")
         results["band_swap"] = swaps
 
     rep.heading("Samples: variety")

@@ -4,6 +4,8 @@ Variants, all trained with the same preset on the same split:
   ours            two bands (k = 500): normalised DR high band (per channel, sec. 4.1.2) + standardised
                   Euclidean low band, γ = 1
   ours_g04        the same with γ = 0.4 (section 6's partial conditioning)
+  ours_hv         ours (γ = 1) with the high band's DR normalised per vertex (beyond the paper: on data
+                  whose detail touches a few patches, it lets the high code carry the detail)
   dr_norm         one vcConv VAE (Z = 64) on DR normalised per channel   ("DR" in Table 3)
   dr_norm_vertex  the same, DR normalised per vertex and channel         (this package's former default)
   euclidean_std   one VAE on standardised Euclidean coordinates           ("Euclidean Std.")
@@ -32,6 +34,7 @@ from ..features import BandSpec
 LABELS = {
     "ours": "Ours (spectral, γ=1)",
     "ours_g04": "Ours (spectral, γ=0.4)",
+    "ours_hv": "Ours (γ=1, high band DR per vertex)",
     "dr_norm": "DR (normalised per channel)",
     "dr_norm_vertex": "DR (normalised per vertex)",
     "euclidean_std": "Euclidean Std.",
@@ -43,7 +46,8 @@ LABELS = {
     "pca64": "PCA-64",
 }
 #: variant -> (representation of its single band, or None for the two-band model; architecture)
-SPECS = {"ours": (None, "vcconv"), "ours_g04": (None, "vcconv"), "dr_norm": ("dr_norm", "vcconv"),
+SPECS = {"ours": (None, "vcconv"), "ours_g04": (None, "vcconv"), "ours_hv": (None, "vcconv"),
+         "dr_norm": ("dr_norm", "vcconv"),
          "dr_norm_vertex": ("dr_norm_vertex", "vcconv"), "euclidean_std": ("euclidean_std", "vcconv"),
          "euclidean": ("euclidean", "vcconv"), "dr": ("dr", "vcconv"), "spiralnet": ("euclidean_std", "spiralnet"),
          "neural3dmm": ("euclidean_std", "neural3dmm"), "feastnet": ("euclidean_std", "feastnet")}
@@ -51,7 +55,10 @@ NETWORK_VARIANTS = tuple(SPECS)
 DEFAULT_VARIANTS = ("ours", "ours_g04", "dr_norm", "dr_norm_vertex", "euclidean_std", "euclidean", "dr", "pca64")
 #: the paper's Table 2: ours and four architectures (Mesh Autoencoder = vcConv on Euclidean coordinates)
 TABLE2_VARIANTS = ("ours", "euclidean", "spiralnet", "neural3dmm", "feastnet")
-GAMMA = {"ours": 1.0, "ours_g04": 0.4}
+#: the two-band variants: γ, the high band's representation, and their name in the applications' tables
+GAMMA = {"ours": 1.0, "ours_g04": 0.4, "ours_hv": 1.0}
+HIGH_REP = {"ours": "dr_norm", "ours_g04": "dr_norm", "ours_hv": "dr_norm_vertex"}
+APP_LABELS = {"ours": "ours γ=1", "ours_g04": "ours γ=0.4", "ours_hv": "ours γ=1, high per vertex"}
 SPLITS = ("train", "val", "test")
 #: bump when the scoring of a variant changes (part of each variant's provenance)
 SCORING_VERSION = 2
@@ -77,15 +84,23 @@ def _say(msg: str) -> None:
     print(f"[evaluate] {msg}", flush=True)
 
 
+def prepared_dir(out: Path, variant: str) -> Path:
+    """Where a variant's prepared directory lives under ``out`` (variants with equal inputs share one)."""
+    if variant in GAMMA:
+        return Path(out) / "prepared" / ("ours" if HIGH_REP[variant] == "dr_norm" else f"ours_{HIGH_REP[variant]}")
+    return Path(out) / "prepared" / ("euclidean" if variant == "pca64" else SPECS[variant][0])
+
+
 def _prepared_for(cfg: EvalConfig, variant: str) -> Path:
     from ..prepare import prepare
 
     say = lambda m: _say(f"prepare: {m}")  # noqa: E731
     if variant in GAMMA:
-        return prepare(cfg.dataset, cfg.out / "prepared" / "ours", k=cfg.k, seed=cfg.seed, progress=cfg.progress,
-                       overwrite=True, say=say)
+        bands = [BandSpec("high", HIGH_REP[variant], cfg.k, None), BandSpec("low", "euclidean_std", 0, cfg.k)]
+        return prepare(cfg.dataset, prepared_dir(cfg.out, variant), k=cfg.k, bands=bands, seed=cfg.seed,
+                       progress=cfg.progress, overwrite=True, say=say)
     rep = "euclidean" if variant == "pca64" else SPECS[variant][0]
-    return prepare(cfg.dataset, cfg.out / "prepared" / rep, bands=BandSpec.single(rep), seed=cfg.seed,
+    return prepare(cfg.dataset, prepared_dir(cfg.out, variant), bands=BandSpec.single(rep), seed=cfg.seed,
                    progress=cfg.progress, overwrite=True, say=say)
 
 
@@ -222,11 +237,11 @@ def _applications(cfg: EvalConfig, results: dict) -> dict:
     from ..prepared import load_aligned, split_names
     from .figures import disentanglement_rows, diversity_rows, edit_figures, interpolation_figures
 
-    two = [v for v in ("ours", "ours_g04") if v in results]
+    two = [v for v in GAMMA if v in results]
     if not two:
         return {}
-    models = {f"ours γ={GAMMA[v]:g}": MeshModel.load(results[v]["run"]) for v in two}
-    prep = cfg.out / "prepared" / "ours"
+    models = {APP_LABELS[v]: MeshModel.load(results[v]["run"]) for v in two}
+    prep = prepared_dir(cfg.out, two[0])  # the aligned meshes are the same in every prepared directory
     test = load_aligned(prep, "test")
     figs = cfg.out / "figures"
     figs.mkdir(parents=True, exist_ok=True)

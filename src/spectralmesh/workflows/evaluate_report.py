@@ -104,7 +104,7 @@ def _render_rows(cfg, results: dict) -> list[str]:
     per = np.asarray(results[ref]["splits"]["test"]["per_mesh_l1_x1e3"])
     order = np.argsort(per)
     pick = [int(order[-1]), int(order[len(order) // 2])]
-    prep = out / "prepared" / ("ours" if ref in ("ours", "ours_g04") else ("euclidean" if ref == "pca64" else ref))
+    prep = prepared_dir(out, ref)
     A = load_aligned(prep, "test")[pick]
     recs, F = {}, None
     for v, d in results.items():
@@ -129,6 +129,11 @@ def _fmt(v) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
+def _tau(r: dict) -> str:
+    t = r.get("detail_transferred")  # absent in results written before it existed
+    return "—" if t is None else f"{t:.3f}"
+
+
 def _applications_md(out: Path, apps: dict) -> list[str]:
     md = []
     if "band_swap" in apps:
@@ -136,16 +141,18 @@ def _applications_md(out: Path, apps: dict) -> list[str]:
         for label, r in apps["band_swap"].items():
             rows.append([label] + [f"{r['swap'][m]:.3f}" for m in METRICS]
                         + [f"{r['reconstruct_truth'][m]:.3f}" for m in METRICS]
-                        + [f"{r['reconstruct_A']['l1_x1e3']:.3f}", f"{r['leak_high_to_low']:.3f}",
+                        + [f"{r['reconstruct_A']['l1_x1e3']:.3f}", _tau(r), f"{r['leak_high_to_low']:.3f}",
                            f"{r['leak_low_to_high']:.3f}"])
         n = next(iter(apps["band_swap"].values()))["n"]
         md += ["## Band swap against the truth (issue 12)", "",
                f"{n} test pairs (A, B): decode [Z_high(B) | Z_low(A)] and compare with the generator's mesh of "
                "A's identity and expression with B's wrinkles and pores. Next to it: the reconstruction error of that "
                "true mesh itself (what a perfect swap would still cost) and of A. Leakage: the other band's change "
-               "(M-norm) when one band's code is swapped, relative to swapping the other band's own code (0 = none).", "",
+               "(M-norm) when one band's code is swapped, relative to swapping the other band's own code (0 = none). "
+               "Detail transferred: the share of the true change T - A that the swap adds to A's reconstruction, "
+               "along that change (1 = the detail moved exactly, 0 = not at all; eval/swap.py).", "",
                _table(rows, ["model"] + [f"swap {HEAD[m]}" for m in METRICS] + [f"rec. of truth {HEAD[m]}" for m in METRICS]
-                      + ["rec. of A L1 x1e-3", "leak high→low", "leak low→high"]), ""]
+                      + ["rec. of A L1 x1e-3", "detail transferred", "leak high→low", "leak low→high"]), ""]
     if apps.get("disentanglement_rows"):
         md += ["## Disentanglement, energy shares", "",
                "Random edits of one band's code: the share of the change's M-norm energy in the other band.", "",
