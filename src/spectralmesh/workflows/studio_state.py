@@ -41,6 +41,7 @@ input did not change: gamma = 0, or an edit of another band's code) reuses its i
 """
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import threading
@@ -232,6 +233,23 @@ class Decoded:
     timings: dict[str, float]
     reused: list[str] = field(default_factory=list)  # bands whose inverse was reused
     parts: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+
+def _band_action(fn):
+    """A state method whose first argument is a band name from the page: under the lock the name is
+    checked (an unknown one is logged and ignored: False), then ``fn(self, band, ...)`` runs; the
+    result is True unless ``fn`` returns False (a bad further argument)."""
+
+    @functools.wraps(fn)
+    def action(self, band: Any, *args: Any) -> bool:
+        with self.lock:
+            b = _check_choice(band, self.bands, "band")
+            if b is None:
+                return False
+            return fn(self, b, *args) is not False
+
+    return action
 
 
 class StudioState:
@@ -500,43 +518,32 @@ class StudioState:
                 self._blend_from(mid)
             return mid
 
-    def set_slider(self, band: Any, index: Any, value: Any) -> bool:
-        """Set the current code's coordinate along direction ``index`` of ``band`` (in std)."""
-        with self.lock:
-            b = _check_choice(band, self.bands, "band")
-            if b is None:
-                return False
-            j = _check_int(index, 0, self.directions[b].n - 1, f"{b} direction")
-            if j is None:
-                return False
-            t = _check_number(value, -SLIDER_RANGE, SLIDER_RANGE, f"{b} slider {j}")
-            if t is None:
-                return False
-            self.codes[b] = self.directions[b].moved(self.codes[b], j, t)
-            return True
+    @_band_action
+    def set_slider(self, b: str, index: Any, value: Any) -> bool:
+        """Set the current code's coordinate along direction ``index`` of band ``b`` (in std)."""
+        j = _check_int(index, 0, self.directions[b].n - 1, f"{b} direction")
+        if j is None:
+            return False
+        t = _check_number(value, -SLIDER_RANGE, SLIDER_RANGE, f"{b} slider {j}")
+        if t is None:
+            return False
+        self.codes[b] = self.directions[b].moved(self.codes[b], j, t)
+        return True
 
-    def resample_band(self, band: Any) -> bool:
+    @_band_action
+    def resample_band(self, b: str) -> None:
         """Draw a new code for one band, the others kept (``sample_codes`` with ``band``)."""
         from ..apps.sample import sample_codes
 
-        with self.lock:
-            b = _check_choice(band, self.bands, "band")
-            if b is None:
-                return False
-            self._n_resamples += 1
-            c = sample_codes(self.model, 1, seed=self.seed + 5000 + self._n_resamples, band=b,
-                             base={k: v[None] for k, v in self.codes.items()})
-            self.codes[b] = np.asarray(c[b][0], np.float64)
-            return True
+        self._n_resamples += 1
+        c = sample_codes(self.model, 1, seed=self.seed + 5000 + self._n_resamples, band=b,
+                         base={k: v[None] for k, v in self.codes.items()})
+        self.codes[b] = np.asarray(c[b][0], np.float64)
 
-    def reset_band(self, band: Any) -> bool:
+    @_band_action
+    def reset_band(self, b: str) -> None:
         """Put one band's code back to the start mesh's."""
-        with self.lock:
-            b = _check_choice(band, self.bands, "band")
-            if b is None:
-                return False
-            self.codes[b] = self._entry_codes(self.library[self.base_id])[b].copy()
-            return True
+        self.codes[b] = self._entry_codes(self.library[self.base_id])[b].copy()
 
     def blend_weights(self, alpha: float, beta: float) -> dict[str, float]:
         """Per-band weight of B in eq. 10: beta for the low band, alpha for every other band."""
