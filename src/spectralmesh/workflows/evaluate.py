@@ -84,11 +84,16 @@ def _say(msg: str) -> None:
     print(f"[evaluate] {msg}", flush=True)
 
 
+def _single_rep(variant: str) -> str:
+    """The representation of a single-band variant (PCA reads the aligned Euclidean meshes)."""
+    return "euclidean" if variant == "pca64" else SPECS[variant][0]
+
+
 def prepared_dir(out: Path, variant: str) -> Path:
     """Where a variant's prepared directory lives under ``out`` (variants with equal inputs share one)."""
     if variant in GAMMA:
         return Path(out) / "prepared" / ("ours" if HIGH_REP[variant] == "dr_norm" else f"ours_{HIGH_REP[variant]}")
-    return Path(out) / "prepared" / ("euclidean" if variant == "pca64" else SPECS[variant][0])
+    return Path(out) / "prepared" / _single_rep(variant)
 
 
 def _prepared_for(cfg: EvalConfig, variant: str) -> Path:
@@ -99,8 +104,7 @@ def _prepared_for(cfg: EvalConfig, variant: str) -> Path:
         bands = [BandSpec("high", HIGH_REP[variant], cfg.k, None), BandSpec("low", "euclidean_std", 0, cfg.k)]
         return prepare(cfg.dataset, prepared_dir(cfg.out, variant), k=cfg.k, bands=bands, seed=cfg.seed,
                        progress=cfg.progress, overwrite=True, say=say)
-    rep = "euclidean" if variant == "pca64" else SPECS[variant][0]
-    return prepare(cfg.dataset, prepared_dir(cfg.out, variant), bands=BandSpec.single(rep), seed=cfg.seed,
+    return prepare(cfg.dataset, prepared_dir(cfg.out, variant), bands=BandSpec.single(_single_rep(variant)), seed=cfg.seed,
                    progress=cfg.progress, overwrite=True, say=say)
 
 
@@ -226,7 +230,7 @@ def evaluate(cfg: EvalConfig) -> dict:
     if apps:
         summary["applications"] = {k: v for k, v in apps.items() if k != "figures"}
     write_json(cfg.out / "results.json", summary)
-    write_eval_report(cfg, results, summary, apps)
+    write_eval_report(cfg, results, summary, apps, prepared_of=prepared_dir)
     return summary
 
 

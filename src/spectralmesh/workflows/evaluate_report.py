@@ -43,7 +43,8 @@ def _header(first: str, splits: tuple[str, ...]) -> list[str]:
     return [first] + [f"{s} {HEAD[m]}" for s in splits for m in METRICS]
 
 
-def write_eval_report(cfg, results: dict, summary: dict, apps: dict | None = None) -> Path:
+def write_eval_report(cfg, results: dict, summary: dict, apps: dict | None = None, *, prepared_of) -> Path:
+    # prepared_of(out, variant): where a variant's prepared directory is (evaluate.prepared_dir)
     from ..io.files import atomic_write_text
 
     out = Path(cfg.out)
@@ -83,7 +84,7 @@ def write_eval_report(cfg, results: dict, summary: dict, apps: dict | None = Non
            "On the test front: " + ", ".join(front) + ".",
            "Among the networks alone (the paper's comparison): " + ", ".join(net_front) + ".", ""]
     try:
-        md += _render_rows(cfg, results)
+        md += _render_rows(cfg, results, prepared_of)
     except Exception as e:  # rendering is illustrative; the numbers above stand without it
         md += [f"(render rows skipped: {type(e).__name__}: {e})", ""]
     if apps:
@@ -93,7 +94,7 @@ def write_eval_report(cfg, results: dict, summary: dict, apps: dict | None = Non
     return p
 
 
-def _render_rows(cfg, results: dict) -> list[str]:
+def _render_rows(cfg, results: dict, prepared_of) -> list[str]:
     from ..apps.model import MeshModel
     from ..eval.pca import PCAModel
     from ..prepared import load_aligned
@@ -104,7 +105,7 @@ def _render_rows(cfg, results: dict) -> list[str]:
     per = np.asarray(results[ref]["splits"]["test"]["per_mesh_l1_x1e3"])
     order = np.argsort(per)
     pick = [int(order[-1]), int(order[len(order) // 2])]
-    prep = prepared_dir(out, ref)
+    prep = prepared_of(out, ref)
     A = load_aligned(prep, "test")[pick]
     recs, F = {}, None
     for v, d in results.items():
