@@ -34,13 +34,8 @@ def small_hierarchy():
     return build_hierarchy(faces, 2 * n, n_levels=5, n_latent=8)
 
 
-def _randomise(layer, seed=0):
-    """Random parameters everywhere, padded slots included (they must be ignored)."""
-    g = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        for p in layer.parameters():
-            p.copy_(torch.randn(p.shape, generator=g, dtype=p.dtype))
-    return layer
+# random parameters everywhere, padded slots included (they must be ignored)
+_randomise = ref.randomise
 
 
 def _check(fast_fn, ref_fn, params, x, seed=1):

@@ -659,14 +659,7 @@ class StudioState:
                 return None
             X, _ = self.export_frame(self.current)
             faces = self.model.faces
-            try:
-                atomic_write_with(path, lambda tmp: write_mesh(tmp, X, faces))
-            except (OSError, SpectralMeshError) as e:
-                reject("export", str(path), f"could not write ({e})")
-                return None
-            self.exports.append(path)
-            log.info("studio: wrote %s", path)
-            return path
+            return self._record_export(path, lambda: atomic_write_with(path, lambda tmp: write_mesh(tmp, X, faces)))
 
     def export_codes(self, name: Any = None) -> Path | None:
         """The current codes as JSON for ``spectralmesh decode`` (:func:`save_codes`: names = the
@@ -679,14 +672,16 @@ class StudioState:
                 return None
             codes = {b: np.asarray(self.codes[b], np.float64)[None] for b in self.bands}
             pose = self.library[self.base_id].pose
-            try:
-                if pose is None:
-                    save_codes(path, codes, [path.stem])
-                else:
-                    save_codes(path, codes, [path.stem], pose=pose)
-            except (OSError, SpectralMeshError) as e:
-                reject("export", str(path), f"could not write ({e})")
-                return None
-            self.exports.append(path)
-            log.info("studio: wrote %s", path)
-            return path
+            return self._record_export(path, lambda: save_codes(path, codes, [path.stem], pose=pose))
+
+    def _record_export(self, path: Path, write) -> Path | None:
+        """Run ``write()``; a failed write is rejected with one line naming ``path`` (None), a
+        finished one is listed in :attr:`exports` and logged."""
+        try:
+            write()
+        except (OSError, SpectralMeshError) as e:
+            reject("export", str(path), f"could not write ({e})")
+            return None
+        self.exports.append(path)
+        log.info("studio: wrote %s", path)
+        return path
