@@ -82,6 +82,7 @@ def test_kill_during_training_then_resume(good, tmp_path, capsys):
     dead = 2 ** 22 + 12345
     (run / f".spectralmesh-tmp-{dead}-checkpoint-9999.safetensors").write_bytes(b"\0" * 1000)
     (run / f".checkpoint-9999.safetensors.tmp{dead}").write_bytes(b"\0" * 1000)
+    (run / ".tmpAb3dE9").write_bytes(b"\0" * 1000)  # the safetensors library's own temporary (no PID)
     assert main(["train", "--resume", "--out", str(run), "--epochs", str(done + 2), "--no-progress"]) == 0
     out = capsys.readouterr().out
     assert f"trained 2 epochs (epochs {done}->{done + 2})" in out

@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import shutil
 from pathlib import Path
 from typing import Any, Iterable, Sequence
@@ -185,15 +186,26 @@ def atomic_write_with(path: str | Path, writer) -> Path:
     return path
 
 
-def remove_stale_temporaries(folder: str | Path) -> list[Path]:
+#: the safetensors library (0.8+, Rust ``tempfile`` crate) writes ``.tmp`` + 6 random letters or
+#: digits beside its target and renames it; a kill mid-write leaves it, with no PID in the name
+_FOREIGN_TMP = re.compile(r"\.tmp[A-Za-z0-9]{6}")
+
+
+def remove_stale_temporaries(folder: str | Path, locked: bool = False) -> list[Path]:
     """Delete temporary files left by killed writers (this package's prefix, and the older
-    ``.<name>.tmp<pid>`` form) whose process is gone. Returns what was removed."""
+    ``.<name>.tmp<pid>`` form) whose process is gone. With ``locked`` (the caller holds the
+    folder's run lock, so nobody else writes there) also the safetensors library's own
+    ``.tmpXXXXXX`` files, which carry no PID. Returns what was removed."""
     folder = Path(folder)
     if not folder.is_dir():
         return []
     removed = []
     for p in folder.iterdir():
         pid = None
+        if locked and _FOREIGN_TMP.fullmatch(p.name) and p.is_file():
+            p.unlink(missing_ok=True)
+            removed.append(p)
+            continue
         if p.name.startswith(TMP_PREFIX):
             head = p.name[len(TMP_PREFIX):].split("-", 1)[0]
             pid = int(head) if head.isdigit() else None

@@ -589,7 +589,7 @@ def _train(prepared, out, preset, gamma, epochs, seed, device, resume, progress,
                 if out.exists() and not out.is_dir():
                     raise SpectralMeshError(f"--out {out}: exists and is not a directory")
                 lock.acquire()
-                remove_stale_temporaries(out)
+                remove_stale_temporaries(out, locked=True)
                 refuse_non_empty()  # again under the lock: another run may have started meanwhile
                 if not resume and any(p.name != LOCK_NAME for p in out.iterdir()):
                     _clear_run(out)
