@@ -216,9 +216,7 @@ def remove_stale_temporaries(folder: str | Path, locked: bool = False) -> list[P
                 continue
         else:
             continue
-        if pid is not None and pid != os.getpid() and _pid_alive(pid):
-            continue
-        if pid == os.getpid():
+        if pid == os.getpid() or (pid is not None and _pid_alive(pid)):
             continue
         if p.is_dir():
             shutil.rmtree(p, ignore_errors=True)

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -269,8 +268,8 @@ def default_cache_dir() -> Path:
 
 
 def save_hierarchy(h: Hierarchy, path: str | Path) -> None:
-    """Write a hierarchy to one safetensors file (atomically: tmp + os.replace)."""
-    from safetensors.numpy import save_file
+    """Write a hierarchy to one safetensors file (atomically, :func:`io.tensors.save_numpy`)."""
+    from ..io.tensors import save_numpy
 
     tensors = {}
     meta = {"params": h.params, "key": h.key, "levels": []}
@@ -279,11 +278,7 @@ def save_hierarchy(h: Hierarchy, path: str | Path) -> None:
             a = getattr(lv, name)
             tensors[f"{l}/{name}"] = np.ascontiguousarray(a.astype(np.uint8) if a.dtype == bool else a)
         meta["levels"].append({"n_in": lv.n_in, "n_out": lv.n_out, "rule": lv.rule})
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    save_file(tensors, str(tmp), metadata={"hierarchy": json.dumps(meta)})
-    os.replace(tmp, path)
+    save_numpy(path, tensors, metadata={"hierarchy": json.dumps(meta)})
 
 
 def load_hierarchy(path: str | Path) -> Hierarchy:

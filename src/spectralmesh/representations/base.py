@@ -213,10 +213,10 @@ class Representation(ABC):
 
     def save(self, path: str | Path) -> None:
         """Write the fitted state to a safetensors file."""
-        from safetensors.numpy import save_file
+        from ..io.tensors import save_numpy
 
         arrays, config = self.state_dict()
-        save_file(arrays, str(path), metadata={"format": _FORMAT, "config": json.dumps(config)})
+        save_numpy(path, arrays, metadata={"format": _FORMAT, "config": json.dumps(config)})
 
     def __repr__(self) -> str:
         n = len(self.mean) if self.fitted else None

@@ -87,10 +87,10 @@ class _Affine:
         return obj
 
     def save(self, path: str | Path) -> None:
-        from safetensors.numpy import save_file
+        from ..io.tensors import save_numpy
 
         arrays, config = self.state_dict()
-        save_file(arrays, str(path), metadata={"format": _FORMAT, "config": json.dumps(config)})
+        save_numpy(path, arrays, metadata={"format": _FORMAT, "config": json.dumps(config)})
 
     @classmethod
     def load(cls, path: str | Path):

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -82,7 +81,7 @@ def per_level(value, n: int, name: str) -> list:
 
 
 def _save_tables(art: GraphArtifacts, path: Path) -> None:
-    from safetensors.numpy import save_file
+    from ...io.tensors import save_numpy
 
     tensors: dict[str, np.ndarray] = {}
     meta = {"format": FORMAT, "architecture": art.architecture, "params": art.params, "key": art.key,
@@ -97,10 +96,7 @@ def _save_tables(art: GraphArtifacts, path: Path) -> None:
             meta[kind].append([S.n_out, S.n_in])
         if art.spirals is not None:
             tensors[f"spirals/{l}"] = np.ascontiguousarray(art.spirals[l], dtype=np.int64)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    save_file(tensors, str(tmp), metadata={"architecture": json.dumps(meta)})
-    os.replace(tmp, path)
+    save_numpy(path, tensors, metadata={"architecture": json.dumps(meta)})
 
 
 def _load_tables(path: Path, hierarchy: Hierarchy) -> GraphArtifacts:
