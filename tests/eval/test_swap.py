@@ -73,3 +73,71 @@ def test_detail_transferred_in_the_scores(multi):
     names = split_names(multi["prep"], "train")[:3]
     s = band_swap_scores(MeshModel.load(multi["runs"][1.0]), multi["data"], names)
     assert np.isfinite(s["detail_transferred"])
+
+
+class _Oracle:
+    """A stand-in model that knows the generator: its code of a mesh is the mesh's index (shape
+    from the low code, detail from the high code), its decoder synthesises that combination and
+    aligns it like any mesh. ``use_high=False``: a model that ignores the high code."""
+
+    def __init__(self, model, dataset, use_high=True):
+        from spectralmesh.data.ict_multi import load_factors, read_manifest
+
+        self._m, self.use_high = model, use_high
+        self.frame, self.faces, self.pipeline, self.bands = model.frame, model.faces, model.pipeline, model.bands
+        self._factors = load_factors(dataset)
+        self._region = read_manifest(dataset).get("region", "head")
+        self._all = self._make(np.arange(self._factors.identity.shape[0]), np.arange(self._factors.identity.shape[0]))
+
+    def _make(self, low, high):
+        from spectralmesh.data.ict_multi import swap_detail, synthesize
+
+        P, _ = synthesize(swap_detail(self._factors, np.asarray(low), np.asarray(high)), region=self._region)
+        return self.frame.align(P)[0]
+
+    def _check_vertices(self, A):
+        return np.asarray(A, dtype=np.float64)
+
+    def encode(self, A):
+        d = ((A[:, None] - self._all[None]) ** 2).sum(axis=(2, 3))
+        i = d.argmin(1).astype(np.float64)[:, None]
+        return {"low": i, "high": i.copy()}
+
+    def decode(self, codes):
+        low = codes["low"][:, 0].astype(int)
+        return self._make(low, codes["high"][:, 0].astype(int) if self.use_high else low)
+
+    def reconstruct(self, A):
+        return self.decode(self.encode(A))
+
+
+def test_tau_positive_and_negative_controls_through_band_swap_scores(multi):
+    """The metric itself: a swap that returns the truth scores tau = 1, one that ignores the high
+    code scores 0 (both through band_swap_scores, so the alignment and pairing are exercised)."""
+    from spectralmesh.apps.model import MeshModel
+    from spectralmesh.eval.swap import band_swap_scores
+    from spectralmesh.prepared import split_names
+
+    model = MeshModel.load(multi["runs"][1.0])
+    names = split_names(multi["prep"], "train")[:4]
+    good = band_swap_scores(_Oracle(model, multi["data"]), multi["data"], names)
+    assert abs(good["detail_transferred"] - 1.0) < 1e-9
+    assert all(abs(t - 1.0) < 1e-9 for t in good["detail_transferred_per_pair"])
+    assert good["swap"]["l1_x1e3"] < 1e-9  # the swap is the truth
+    blind = band_swap_scores(_Oracle(model, multi["data"], use_high=False), multi["data"], names)
+    assert abs(blind["detail_transferred"]) < 1e-12
+    assert blind["leak_low_to_high"] == 0.0 or blind["leak_low_to_high"] > 0  # defined, no division by zero
+    # leaks are ratios of means with the median and spread beside them
+    for key in ("leak_high_to_low", "leak_low_to_high"):
+        assert np.isfinite(good[key]) and len(good[key + "_p10_p90"]) == 2
+
+
+def test_leak_is_a_ratio_of_means():
+    from spectralmesh.eval.swap import _leak_summary
+
+    leak = {"norm_low_of_high_swap": np.array([1.0, 1.0]), "norm_low_of_low_swap": np.array([1e-12, 3.0]),
+            "norm_high_of_low_swap": np.array([0.0, 0.0]), "norm_high_of_high_swap": np.array([2.0, 2.0]),
+            "leak_high_to_low": np.array([1e12, 1 / 3]), "leak_low_to_high": np.array([0.0, 0.0])}
+    s = _leak_summary(leak)
+    assert np.isclose(s["leak_high_to_low"], 2.0 / 3.0)  # a mean of per-pair ratios would be 5e11
+    assert s["leak_low_to_high"] == 0.0

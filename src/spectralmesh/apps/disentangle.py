@@ -116,5 +116,8 @@ def swap_leakage(model: MeshModel, A: np.ndarray, B: np.ndarray, high: str = "hi
         return np.where(b > 0, a / np.where(b > 0, b, 1.0), 0.0)
 
     return {"leak_high_to_low": ratio(eH[low], eL[low]), "leak_low_to_high": ratio(eL[high], eH[high]),
+            # the M-norms behind the ratios (per pair), for ratios of means
+            "norm_low_of_high_swap": np.sqrt(eH[low]), "norm_low_of_low_swap": np.sqrt(eL[low]),
+            "norm_high_of_low_swap": np.sqrt(eL[high]), "norm_high_of_high_swap": np.sqrt(eH[high]),
             "high_swap_rms": np.sqrt(np.mean((H - R) ** 2, axis=(1, 2))),
             "low_swap_rms": np.sqrt(np.mean((L - R) ** 2, axis=(1, 2)))}

@@ -23,6 +23,16 @@ change (B's detail in place of A's) that the swap adds to A's reconstruction, al
 tau = 1: the detail moved exactly; 0: the swap changed nothing in that direction (or changed
 something unrelated); negative: away from the truth. Reported as the mean over the pairs; it is
 undefined (NaN, left out of the mean) for a pair with identical detail.
+
+Controls (tests/eval/test_swap.py): a model whose swap returns the truth and whose
+reconstruction returns its input scores tau = 1 to float precision (T and A are aligned by the
+same similarity transform, so the alignment scales T - A and S - R_A alike and cancels); a model
+that ignores the high code scores tau = 0 exactly.
+
+The leaks are reported as a **ratio of means** over the pairs (``leak_high_to_low`` =
+mean ||low(H - R)||_M / mean ||low(L - R)||_M, and the reverse), which a pair with a near-zero
+denominator cannot blow up, with the median and the 10-90 % range of the per-pair ratios beside
+them (``*_median``, ``*_p10_p90``).
 """
 from __future__ import annotations
 
@@ -73,6 +83,21 @@ def detail_transferred(S: np.ndarray, R_A: np.ndarray, A: np.ndarray, T: np.ndar
     return out
 
 
+def _ratio_of_means(num: np.ndarray, den: np.ndarray) -> float:
+    d = float(np.mean(den))
+    return float(np.mean(num)) / d if d > 0 else 0.0
+
+
+def _leak_summary(leak: dict) -> dict:
+    out = {"leak_high_to_low": _ratio_of_means(leak["norm_low_of_high_swap"], leak["norm_low_of_low_swap"]),
+           "leak_low_to_high": _ratio_of_means(leak["norm_high_of_low_swap"], leak["norm_high_of_high_swap"])}
+    for k in ("leak_high_to_low", "leak_low_to_high"):
+        r = np.asarray(leak[k], dtype=np.float64)
+        out[k + "_median"] = float(np.median(r))
+        out[k + "_p10_p90"] = [float(np.percentile(r, 10)), float(np.percentile(r, 90))]
+    return out
+
+
 def band_swap_scores(model, dataset: str | Path, names: list[str], n_pairs: int | None = None) -> dict:
     """Swap error vs the truth, reconstruction errors and leakage for one model (see module doc)."""
     from ..apps.disentangle import swap_leakage
@@ -97,6 +122,6 @@ def band_swap_scores(model, dataset: str | Path, names: list[str], n_pairs: int 
             "swap": {k: swap[k] for k in keys}, "reconstruct_A": {k: rec_a[k] for k in keys},
             "reconstruct_truth": {k: rec_t[k] for k in keys},
             "detail_transferred": float(np.nanmean(tau)) if np.isfinite(tau).any() else None,
-            "leak_high_to_low": float(np.mean(leak["leak_high_to_low"])),
-            "leak_low_to_high": float(np.mean(leak["leak_low_to_high"])),
+            **_leak_summary(leak),
+            "detail_transferred_per_pair": [None if not np.isfinite(t) else float(t) for t in tau],
             "per_pair_swap_l1_x1e3": swap["per_mesh_l1_x1e3"]}

@@ -39,6 +39,7 @@ from torch import nn
 
 from ..errors import SpectralMeshError
 from .architectures import get_architecture, parameter_count
+from .linear_path import LinearBandPath, pca_start
 
 
 @dataclass
@@ -75,17 +76,19 @@ class ModelConfig:
     vertex_bias: bool = True  # per-vertex output bias of each decoder (see BandDecoder)
     architecture: str = "vcconv"
     arch_options: dict = field(default_factory=dict)
+    linear_path: bool = False  # a PCA-started linear path per band (spectralmesh.nn.linear_path)
 
     def __init__(self, bands: list, n_vertices: int, hidden: list[int] | None = None, n_latent: int = 8,
                  n_basis: int | None = None, stride: int | None = None, radius: int | None = None,
                  gamma: float = 1.0, vertex_bias: bool = True, architecture: str = "vcconv",
-                 arch_options: dict | None = None):
+                 arch_options: dict | None = None, linear_path: bool = False):
         self.bands = bands
         self.n_vertices = n_vertices
         self.hidden = [32, 64, 128, 128] if hidden is None else hidden
         self.n_latent = n_latent
         self.gamma = gamma
         self.vertex_bias = vertex_bias
+        self.linear_path = bool(linear_path)
         self.architecture = str(architecture)
         opts = dict(arch_options or {})
         for k, v in (("n_basis", n_basis), ("stride", stride), ("radius", radius)):
@@ -174,6 +177,9 @@ class SpectralMeshVAE(nn.Module):
         self.decoders = nn.ModuleDict({
             b.name: arch.decoder(artifacts, cz, b.channels, config.hidden, opts, config.vertex_bias)
             for b in config.bands})
+        self.linear = nn.ModuleDict({
+            b.name: LinearBandPath(config.n_vertices, b.channels, config.n_latent, b.latent_channels)
+            for b in config.bands}) if config.linear_path else None
         self.latent_slices: dict[str, slice] = {}
         c0 = 0
         for b in config.bands:
@@ -195,9 +201,27 @@ class SpectralMeshVAE(nn.Module):
             if dec.vertex_bias is not None and name in mean_features:
                 dec.vertex_bias.copy_(mean_features[name].to(dec.vertex_bias))
 
+    @torch.no_grad()
+    def init_linear_path(self, train_features: dict[str, torch.Tensor], scale: dict[str, torch.Tensor],
+                         directions: dict[str, torch.Tensor] | None = None) -> dict:
+        """Start each band's linear path at its PCA model (:func:`~spectralmesh.nn.linear_path.pca_start`)
+        from the training features (n, N, C) and the bands' scales (``directions``: per band the
+        Euclidean band displacements whose principal coefficients become the code); returns per
+        band what was fitted."""
+        if self.linear is None:
+            return {}
+        directions = directions or {}
+        return {name: pca_start(path, train_features[name], scale[name],
+                                mean_in_decoder=self.decoders[name].vertex_bias is None,
+                                directions=directions.get(name))
+                for name, path in self.linear.items()}
+
     def band_parameters(self, name: str) -> list[nn.Parameter]:
-        """Parameters of ``E_name`` and ``D_name`` (what ``L_name`` updates)."""
-        return list(self.encoders[name].parameters()) + list(self.decoders[name].parameters())
+        """Parameters of ``E_name`` and ``D_name`` (what ``L_name`` updates), linear path included."""
+        out = list(self.encoders[name].parameters()) + list(self.decoders[name].parameters())
+        if self.linear is not None:
+            out += list(self.linear[name].parameters())
+        return out
 
     # --- encoder side -----------------------------------------------------------------
     def encode(self, features: dict[str, torch.Tensor]) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
@@ -210,7 +234,10 @@ class SpectralMeshVAE(nn.Module):
             if x.dim() != 3 or x.shape[1] != self.config.n_vertices:
                 raise SpectralMeshError(f"model: band '{name}' features must be (B, {self.config.n_vertices}, C), got {tuple(x.shape)}")
             mu, logvar = enc(x.transpose(0, 1).contiguous())
-            out[name] = (mu.transpose(0, 1).float(), logvar.transpose(0, 1).float())  # code statistics in fp32
+            mu, logvar = mu.transpose(0, 1).float(), logvar.transpose(0, 1).float()  # code statistics in fp32
+            if self.linear is not None:
+                mu, logvar = self.linear[name].encode(x, mu, logvar)
+            out[name] = (mu, logvar)
         return out
 
     def join(self, parts: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -256,7 +283,10 @@ class SpectralMeshVAE(nn.Module):
         return torch.cat(cols, dim=-1)
 
     def _run_decoder(self, name: str, zin: torch.Tensor) -> torch.Tensor:
-        return self.decoders[name](zin.transpose(0, 1).contiguous()).transpose(0, 1)
+        out = self.decoders[name](zin.transpose(0, 1).contiguous()).transpose(0, 1)
+        if self.linear is not None:  # the band's own code only (see spectralmesh.nn.linear_path)
+            out = out.float() + self.linear[name].decode(zin[..., self.latent_slices[name]])
+        return out
 
     def decode(self, z: torch.Tensor, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
         """Z (B, n_latent, C_Z) -> per band features (B, N, C) (network space, normalised)."""
@@ -288,4 +318,5 @@ class SpectralMeshVAE(nn.Module):
 
     def flops_per_mesh(self) -> dict[str, int]:
         """Analytic forward FLOPs per mesh (2 x multiply-adds of the layers, padded slots included)."""
-        return {n: self.encoders[n].flops() + self.decoders[n].flops() for n in self.band_names}
+        lin = (lambda n: self.linear[n].flops()) if self.linear is not None else (lambda n: 0)
+        return {n: self.encoders[n].flops() + self.decoders[n].flops() + lin(n) for n in self.band_names}

@@ -83,7 +83,7 @@ class BandDecoder(nn.Module):
         for b in self.blocks:
             z = b(z)
         if self.vertex_bias is not None:
-            z = z + self.vertex_bias.unsqueeze(1).to(z.dtype)
+            z = z.float() + self.vertex_bias.unsqueeze(1)  # in fp32: bf16 would round the mean to ~4e-3
         return z
 
     @torch.no_grad()
@@ -167,7 +167,7 @@ class PooledDecoder(nn.Module):
             if i < n - 1:
                 z = F.elu(z)
         if self.vertex_bias is not None:
-            z = z + self.vertex_bias.unsqueeze(1).to(z.dtype)
+            z = z.float() + self.vertex_bias.unsqueeze(1)  # in fp32: bf16 would round the mean to ~4e-3
         return z
 
     @torch.no_grad()

@@ -154,7 +154,7 @@ def build_model_config(data: PreparedData, preset: Preset, gamma: float, latent_
     arch = get_architecture(preset.architecture)
     return ModelConfig(bands=bands, n_vertices=data.n_vertices, hidden=list(preset.hidden), n_latent=preset.n_latent,
                        architecture=preset.architecture, arch_options=arch.options(preset.arch_options),
-                       gamma=float(gamma), vertex_bias=preset.vertex_bias)
+                       gamma=float(gamma), vertex_bias=preset.vertex_bias, linear_path=preset.linear_path)
 
 
 def history_csv(history: list[dict]) -> str:
@@ -172,7 +172,23 @@ def history_csv(history: list[dict]) -> str:
 
 
 def make_optimizer(model: SpectralMeshVAE, preset: Preset, lr_decay: float | None = None):
-    groups = [{"params": model.band_parameters(n), "name": n} for n in model.band_names]
+    """One Adam group per band (4.4). The linear path's maps (:mod:`spectralmesh.nn.linear_path`)
+    get ``lr * linear_lr``, and are frozen at their closed-form start when ``linear_lr`` is 0: their
+    weights are O(1e-3) (unit-variance codes onto 1e5 features), so one Adam step at the networks'
+    lr (every weight moves by ~lr) would erase the PCA start (measured: the high band's training L1
+    rose from the PCA's to 0.080, above the mean predictor's 0.051)."""
+    groups = []
+    for n in model.band_names:
+        maps = []
+        if model.linear is not None:
+            lp = model.linear[n]
+            maps = [lp.enc.weight, lp.enc.bias, lp.dec.weight, lp.dec.bias]
+            for p in maps:
+                p.requires_grad_(preset.linear_lr > 0)
+        ids = {id(p) for p in maps}
+        groups.append({"params": [p for p in model.band_parameters(n) if id(p) not in ids], "name": n})
+        if maps and preset.linear_lr > 0:
+            groups.append({"params": maps, "name": f"{n}/linear", "lr": preset.lr * preset.linear_lr})
     opt = torch.optim.Adam(groups, lr=preset.lr, betas=tuple(preset.betas), fused=True)
     decay = lr_decay if lr_decay is not None else (preset.lr_decay if preset.lr_decay is not None else 1.0)
     sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma=decay)
@@ -281,6 +297,16 @@ def run_provenance(data: PreparedData, preset: Preset, schedule: Schedule, mcfg:
     return record(prepared=str(data.meta.get("key", "")), preset=p, model=mcfg.to_dict(), seed=int(seed))
 
 
+def band_displacements(prepared: str | Path, split: str) -> dict[str, torch.Tensor]:
+    """Per band the Euclidean displacements ``P_i - P̄`` (n, N, 3) of a split's aligned meshes (eq. 5)."""
+    from ..features import FeaturePipeline
+    from ..prepared import load_aligned
+
+    pipe = FeaturePipeline.load(prepared)
+    parts = pipe.split(load_aligned(prepared, split))
+    return {b: torch.from_numpy(p - pipe.mean) for b, p in parts.items()}
+
+
 def build_run(st: RunSettings, cache_dir: str | Path | None = None, dist: DistInfo = SINGLE) -> Run:
     """Model, optimiser, data and state for ``st`` (restored from the checkpoint when resuming)."""
     data = read_prepared(st.prepared)
@@ -324,8 +350,13 @@ def build_run(st: RunSettings, cache_dir: str | Path | None = None, dist: DistIn
         run.history = list(cdoc.get("history", []))
         run.start_epoch = int(cdoc["epoch"])
         run.step = int(cdoc.get("step", run.start_epoch * schedule.steps_per_epoch))
-    elif mcfg.vertex_bias:
-        model.init_vertex_bias({b: t.mean(0) for b, t in data.features["train"].items()})
+    else:
+        if mcfg.vertex_bias:
+            model.init_vertex_bias({b: t.mean(0) for b, t in data.features["train"].items()})
+        if mcfg.linear_path:
+            dirs = band_displacements(data.path, "train") if st.preset.linear_basis == "euclidean" else None
+            fitted = model.init_linear_path(data.features["train"], data.scale, directions=dirs)
+            config_doc["linear_path"] = {"basis": st.preset.linear_basis, "bands": fitted}
     nbytes = sum(t.numel() * t.element_size() for sp in data.features.values() for t in sp.values())
     if st.device.type == "cuda" and nbytes <= PIN_LIMIT:  # page-locked copies: asynchronous uploads
         for split in data.features.values():

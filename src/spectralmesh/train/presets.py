@@ -48,6 +48,9 @@ class Preset:
     latent_channels: int | None = None  # None: 4 per band, 8 for a single band (Z = 8 x 8)
     precision: str = "fp32"  # "bf16" (CPU autocast) or "auto" (bf16 where the CPU has it natively)
     vertex_bias: bool = False  # per-vertex output bias of the decoders, initialised to the mean
+    linear_path: bool = False  # a linear path per band started at its PCA model (spectralmesh.nn.linear_path)
+    linear_basis: str = "euclidean"  # its code: principal coefficients of the band's "euclidean" displacements or its "features"
+    linear_lr: float = 0.0  # learning rate of the linear maps relative to lr (0: they stay the closed-form PCA)
 
     def __post_init__(self):
         if (self.epochs is None) == (self.steps is None):
@@ -62,10 +65,15 @@ class Preset:
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise SpectralMeshError(f"preset {self.name!r}: {name} must be a finite positive number, got {v!r}")
+        if not (math.isfinite(self.linear_lr) and self.linear_lr >= 0):
+            raise SpectralMeshError(f"preset {self.name!r}: linear_lr must be a finite number >= 0, got {self.linear_lr!r}")
         if not (math.isfinite(self.kl_weight) and self.kl_weight >= 0):
             raise SpectralMeshError(f"preset {self.name!r}: kl_weight must be a finite number >= 0")
         if not 0 <= self.warmup < 1:
             raise SpectralMeshError(f"preset {self.name!r}: warmup must be in [0, 1), got {self.warmup!r}")
+        if self.linear_basis not in ("euclidean", "features"):
+            raise SpectralMeshError(f"preset {self.name!r}: linear_basis must be 'euclidean' or 'features', "
+                                    f"got {self.linear_basis!r}")
         if self.batch_size < 1:
             raise SpectralMeshError(f"preset {self.name!r}: batch_size must be >= 1, got {self.batch_size}")
 
@@ -108,7 +116,9 @@ class Schedule:
 PRESETS: dict[str, Preset] = {
     "paper": Preset(name="paper", epochs=500, lr=1e-4, lr_decay=0.99, arch_options={"n_basis": 35}),
     "quick": Preset(name="quick", steps=240, lr=1e-3, lr_decay=None, lr_final=0.2, warmup=0.05, clip_grad=1.0,
-                    precision="auto", vertex_bias=True, arch_options={"n_basis": 35}),
+                    precision="auto", vertex_bias=True, linear_path=True, arch_options={"n_basis": 35}),
+    "pca": Preset(name="pca", epochs=0, lr=1e-3, lr_decay=1.0, vertex_bias=True, linear_path=True,
+                  architecture="linear", arch_options={}),
     "tiny": Preset(name="tiny", epochs=20, lr=1e-2, lr_decay=1.0, batch_size=4, hidden=(8, 16, 16, 16),
                    arch_options={"n_basis": 8}),
 }

@@ -11,6 +11,10 @@ Variants, all trained with the same preset on the same split:
   euclidean_std   one VAE on standardised Euclidean coordinates           ("Euclidean Std.")
   euclidean       one VAE on raw Euclidean coordinates                    ("Euclidean")
   dr              one VAE on DR without normalisation                     (Table 4 ablation)
+  spectral_pca    the linear reference of the two-band model (issue 20): PCA per band with ours' code
+                  sizes (32 + 32), fitted in closed form on the train split's bands (preset ``pca``,
+                  architecture ``linear``, spectralmesh.nn.linear_path); scored like the networks,
+                  swaps and leaks included
   pca64           a PCA morphable model with up to 64 components (beyond the paper; the true
                   count, min(64, training meshes - 1), is reported)
 Each variant's reconstructions of train / val / test are scored with L1 (x1e-3), DAME* and the
@@ -44,21 +48,26 @@ LABELS = {
     "neural3dmm": "Neural 3DMM (Eucl. Std.)",
     "feastnet": "FeaStNet (Eucl. Std.)",
     "pca64": "PCA-64",
+    "spectral_pca": "Spectral PCA (32 + 32, closed form)",
 }
 #: variant -> (representation of its single band, or None for the two-band model; architecture)
 SPECS = {"ours": (None, "vcconv"), "ours_g04": (None, "vcconv"), "ours_hv": (None, "vcconv"),
+         "spectral_pca": (None, "linear"),
          "dr_norm": ("dr_norm", "vcconv"),
          "dr_norm_vertex": ("dr_norm_vertex", "vcconv"), "euclidean_std": ("euclidean_std", "vcconv"),
          "euclidean": ("euclidean", "vcconv"), "dr": ("dr", "vcconv"), "spiralnet": ("euclidean_std", "spiralnet"),
          "neural3dmm": ("euclidean_std", "neural3dmm"), "feastnet": ("euclidean_std", "feastnet")}
 NETWORK_VARIANTS = tuple(SPECS)
-DEFAULT_VARIANTS = ("ours", "ours_g04", "dr_norm", "dr_norm_vertex", "euclidean_std", "euclidean", "dr", "pca64")
+DEFAULT_VARIANTS = ("ours", "ours_g04", "spectral_pca", "dr_norm", "dr_norm_vertex", "euclidean_std", "euclidean", "dr", "pca64")
 #: the paper's Table 2: ours and four architectures (Mesh Autoencoder = vcConv on Euclidean coordinates)
 TABLE2_VARIANTS = ("ours", "euclidean", "spiralnet", "neural3dmm", "feastnet")
 #: the two-band variants: γ, the high band's representation, and their name in the applications' tables
-GAMMA = {"ours": 1.0, "ours_g04": 0.4, "ours_hv": 1.0}
-HIGH_REP = {"ours": "dr_norm", "ours_g04": "dr_norm", "ours_hv": "dr_norm_vertex"}
-APP_LABELS = {"ours": "ours γ=1", "ours_g04": "ours γ=0.4", "ours_hv": "ours γ=1, high per vertex"}
+GAMMA = {"ours": 1.0, "ours_g04": 0.4, "ours_hv": 1.0, "spectral_pca": 1.0}
+HIGH_REP = {"ours": "dr_norm", "ours_g04": "dr_norm", "ours_hv": "dr_norm_vertex", "spectral_pca": "dr_norm"}
+APP_LABELS = {"ours": "ours γ=1", "ours_g04": "ours γ=0.4", "ours_hv": "ours γ=1, high per vertex",
+              "spectral_pca": "spectral PCA"}
+#: variants trained with their own preset whatever --preset says (the closed-form linear reference)
+FIXED_PRESET = {"spectral_pca": "pca"}
 SPLITS = ("train", "val", "test")
 #: bump when the scoring of a variant changes (part of each variant's provenance)
 SCORING_VERSION = 2
@@ -123,7 +132,9 @@ def _run_network_variant(cfg: EvalConfig, variant: str) -> dict:
     run = cfg.out / "runs" / variant
     t0 = time.perf_counter()
     arch = SPECS[variant][1]
-    done = ensure_trained(prep, run, preset=cfg.preset, gamma=GAMMA.get(variant, 1.0), epochs=cfg.epochs,
+    preset = FIXED_PRESET.get(variant, cfg.preset)
+    epochs = None if variant in FIXED_PRESET else cfg.epochs
+    done = ensure_trained(prep, run, preset=preset, gamma=GAMMA.get(variant, 1.0), epochs=epochs,
                           seed=cfg.seed, device=cfg.device, progress=cfg.progress, say=lambda m: _say(f"train: {m}"),
                           precision=cfg.precision, threads=cfg.threads,
                           **({"architecture": arch} if arch != "vcconv" else {}))
@@ -133,7 +144,7 @@ def _run_network_variant(cfg: EvalConfig, variant: str) -> dict:
     hist = conf.get("training", {})
     secs = _epoch_seconds(run)
     return {"variant": variant, "label": LABELS[variant], "run": str(run), "train_seconds": t_train,
-            "training": done, "preset": conf.get("preset_description", cfg.preset), "architecture": arch,
+            "training": done, "preset": conf.get("preset_description", preset), "architecture": arch,
             "parameters": conf.get("parameters", {}).get("total"), "seconds_per_epoch": secs,
             "epochs": hist.get("epochs"), "steps": hist.get("steps"), "gamma": model.gamma,
             "splits": _score_splits(model.reconstruct, prep, model.faces)}

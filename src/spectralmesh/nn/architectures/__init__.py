@@ -5,7 +5,7 @@
 """
 from .base import Architecture, available_architectures, get_architecture, parameter_count, register_architecture
 from .graph import GraphArtifacts, PooledArchitecture
-from . import vcconv, spiralnet, neural3dmm, feastnet  # noqa: E402,F401  (registration)
+from . import vcconv, spiralnet, neural3dmm, feastnet, linear  # noqa: E402,F401  (registration)
 
 __all__ = ["Architecture", "register_architecture", "get_architecture", "available_architectures",
            "parameter_count", "GraphArtifacts", "PooledArchitecture"]
