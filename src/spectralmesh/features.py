@@ -36,6 +36,19 @@ class BandSpec:
         return [BandSpec("high", "dr_norm", k, None), BandSpec("low", "euclidean_std", 0, k)]
 
     @staticmethod
+    def default(k: int = 500) -> list["BandSpec"]:
+        """This package's default two bands (issue 20): both as standardised Euclidean coordinates.
+
+        A departure from the paper (4.1.2: the high band as normalised DR). With the PCA-started
+        linear path (``spectralmesh.nn.linear_path``) a linear code transfers 0.415 of the true
+        detail of a band swap when the high band is Euclidean and 0.254 when it is DR (no
+        encoder of the DR features does much better: a ridge-regressed one reaches 0.274), and the
+        trained model with the Euclidean high band is better on L1, DAME* and tau alike
+        (docs/evaluation.md, the detail ablation). ``paper(k)`` keeps the paper's bands.
+        """
+        return [BandSpec("high", "euclidean_std", k, None), BandSpec("low", "euclidean_std", 0, k)]
+
+    @staticmethod
     def single(representation: str) -> list["BandSpec"]:
         """One band holding the whole deformation (baselines, paper Table 3)."""
         return [BandSpec("full", representation, 0, None)]

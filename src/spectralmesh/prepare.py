@@ -92,7 +92,7 @@ def prepare(dataset: str | Path, out: str | Path, k: int = 500, bands: Sequence[
         raise SpectralMeshError(f"--k {k!r}: must be a positive integer")
     od = OutputDir(out)
     out = od.path
-    bands = _bands_with_options(bands if bands is not None else BandSpec.paper(k))
+    bands = _bands_with_options(bands if bands is not None else BandSpec.default(k))
     needs_basis = any(b.k_start > 0 for b in bands)
     workers = workers or _workers()
     created = not out.exists()

@@ -80,7 +80,7 @@ def _same(a, b):
 # ----------------------------------------------------------------------------- registry and options
 
 def test_registry():
-    assert available_architectures() == ALL
+    assert available_architectures() == sorted(ALL + ["linear"])  # linear: the PCA path alone (nn.linear_path)
     for a in ALL:
         assert isinstance(get_architecture(a), Architecture) and get_architecture(a).name == a
     with pytest.raises(SpectralMeshError, match="unknown architecture"):

@@ -201,3 +201,52 @@ def test_vertex_bias_starts_at_the_mean(hier):
     sum(d["loss"] for d in _losses(model, feats).values()).backward()
     assert float(model.decoders["high"].blocks[-1].conv.basis.grad.abs().sum()) > 0
     assert _model(hier, BANDS2).decoders["high"].vertex_bias is None
+
+
+def test_coarser_conditioning_only_the_detail_sees_the_shape(hier):
+    """condition_on (issue 20): the high decoder sees the low code, the low decoder never the high one."""
+    from spectralmesh.train.loop import conditioning_map
+
+    bands = [{"name": "high", "k_start": 500}, {"name": "low", "k_start": 0}]
+    cmap = conditioning_map(bands, "coarser")
+    assert cmap == {"high": ["low"], "low": []} and conditioning_map(bands, "all") is None
+    assert conditioning_map(bands + [{"name": "mid", "k_start": 60}], "coarser") == {
+        "high": ["low", "mid"], "low": [], "mid": ["low"]}
+    torch.manual_seed(0)
+    cfg = ModelConfig(bands=BANDS2, n_vertices=hier.sizes[0], hidden=[4, 8, 8, 8], n_basis=5, gamma=1.0,
+                      vertex_bias=False, condition_on=cmap)
+    model = SpectralMeshVAE(cfg, hier)
+    assert cfg.sees("high") == ["low"] and cfg.sees("low") == []
+    for mode in ("train", "eval"):
+        getattr(model, mode)()
+        z1 = _z(model)
+        z2 = z1.clone()
+        z2[..., model.latent_slices["high"]] += 3.0
+        torch.testing.assert_close(model.decode(z1)["low"], model.decode(z2)["low"], rtol=0, atol=0)
+        z3 = z1.clone()
+        z3[..., model.latent_slices["low"]] += 3.0
+        assert not torch.allclose(model.decode(z1)["high"], model.decode(z3)["high"])
+    with pytest.raises(SpectralMeshError, match="not another band"):
+        ModelConfig(bands=BANDS2, n_vertices=hier.sizes[0], condition_on={"high": ["high"]})
+    back = ModelConfig.from_dict(cfg.to_dict())
+    assert back.condition_on == cmap
+
+
+def test_linear_path_model_encodes_and_decodes_through_pca(hier):
+    """With linear_path the model at its PCA start reconstructs the training features' PCA part,
+    and its low decoder's linear part reads only the low code."""
+    torch.manual_seed(0)
+    cfg = ModelConfig(bands=BANDS2, n_vertices=hier.sizes[0], hidden=[4, 8, 8, 8], n_basis=5, gamma=1.0,
+                      vertex_bias=True, linear_path=True)
+    model = SpectralMeshVAE(cfg, hier)
+    feats = _features(model, B=6)
+    model.init_vertex_bias({b: t.mean(0) for b, t in feats.items()})
+    scale = {b.name: torch.ones(1, b.channels) for b in cfg.bands}
+    info = model.init_linear_path(feats, scale)
+    assert all(v["components"] == 5 for v in info.values())  # n - 1 = 5 < 32: exact on the 6 meshes
+    model.eval()
+    with torch.no_grad():
+        z = torch.cat([model.encode(feats)[b][0] for b in model.band_names], dim=-1)
+        out = model.decode(z)
+    for b in model.band_names:
+        torch.testing.assert_close(out[b], feats[b], rtol=0, atol=1e-4)

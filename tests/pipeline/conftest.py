@@ -15,4 +15,8 @@ def prepared20(tmp_path_factory, ict_dataset20):
     from spectralmesh.prepare import prepare
 
     cache = tmp_path_factory.mktemp("cache")
-    return prepare(ict_dataset20, tmp_path_factory.mktemp("prep") / "p", k=500, cache_dir=cache, progress=False)
+    from spectralmesh.features import BandSpec
+
+    # the paper's bands (DR high band): the layout tests below check its 9 + 3 channels
+    return prepare(ict_dataset20, tmp_path_factory.mktemp("prep") / "p", k=500, bands=BandSpec.paper(500),
+                   cache_dir=cache, progress=False)

@@ -75,7 +75,9 @@ def test_pipeline_save_load_identical(prepared20, tmp_path):
 
 def test_rerun_is_cached(ict_dataset20, prepared20):
     before = (prepared20 / "features.safetensors").stat().st_mtime_ns
-    out = prepare(ict_dataset20, prepared20, k=500, progress=False)
+    from spectralmesh.features import BandSpec
+
+    out = prepare(ict_dataset20, prepared20, k=500, bands=BandSpec.paper(500), progress=False)
     assert out == prepared20
     assert (prepared20 / "features.safetensors").stat().st_mtime_ns == before  # nothing rewritten
     meta = json.loads((prepared20 / "prepared.json").read_text())
@@ -98,3 +100,16 @@ def test_band_specs_validated():
         from spectralmesh.geometry.alignment import Frame
 
         FeaturePipeline([BandSpec("a", "euclidean", 0, 10)], np.zeros((1, 3), int), Frame(np.zeros((3, 3)), 1.0))
+
+
+def test_default_bands_are_both_standardised_euclidean(tmp_path, ict_dataset20):
+    """Issue 20: the default high band is standardised Euclidean (3 channels); the paper's DR is
+    BandSpec.paper / `prepare --high dr_norm`."""
+    import json
+
+    from spectralmesh.prepare import prepare
+
+    out = prepare(ict_dataset20, tmp_path / "p", k=30, cache_dir=tmp_path / "c", progress=False)
+    meta = json.loads((out / "prepared.json").read_text())
+    assert [(b["name"], b["representation"], b["channels"]) for b in meta["bands"]] == [
+        ("high", "euclidean_std", 3), ("low", "euclidean_std", 3)]

@@ -247,7 +247,8 @@ def prepare_other_inputs_into_existing(w):
 
 @pytest.mark.parametrize("opt,val", [("--batch-size", "0"), ("--lr", "nan"), ("--lr", "-1"), ("--threads", "-1"),
                                      ("--latent-channels", "-2"), ("--latent-channels", "0"), ("--epochs", "-2"),
-                                     ("--gamma", "2"), ("--gamma", "nan"), ("--steps", "0")])
+                                     ("--gamma", "2"), ("--gamma", "nan"), ("--steps", "0"), ("--linear-lr", "-1"),
+                                     ("--linear-lr", "inf"), ("--linear-basis", "pixels"), ("--conditioning", "sideways")])
 def test_train_bad_numbers(world, opt, val):
     _run(world, Case(["train", str(world.good["prep"]), "--preset", "tiny", opt, val, "--out", str(world.root / "r")],
                      says=(opt,), out=world.root / "r"))

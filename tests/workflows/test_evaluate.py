@@ -32,22 +32,28 @@ def test_evaluate_on_a_multi_frequency_set_reports_swaps_and_figures(tmp_path, i
 
     data = build_ict_multi_dataset(tmp_path / "data", n=10, seed=1, src=ict_root, progress=False)
     cfg = EvalConfig(dataset=data, out=tmp_path / "eval", preset="tiny", epochs=1, k=30, device="cpu",
-                     variants=("ours", "ours_g04", "ours_hv", "pca64"), progress=False)
+                     variants=("ours", "ours_g04", "ours_hv", "spectral_pca", "pca64"), progress=False)
     summary = evaluate(cfg)
     apps = summary["applications"]
-    assert set(apps["band_swap"]) == {"ours γ=1", "ours γ=0.4", "ours γ=1, high per vertex"}
+    assert set(apps["band_swap"]) == {"ours γ=1", "ours γ=0.4", "ours γ=1, high per vertex", "spectral PCA"}
+    # the closed-form linear reference moves the detail (tau well above the untrained networks')
+    assert apps["band_swap"]["spectral PCA"]["detail_transferred"] > 0.05
+    assert apps["band_swap"]["spectral PCA"]["leak_high_to_low"] < 1e-9
     for r in apps["band_swap"].values():
         assert r["n"] >= 1 and r["swap"]["l1_x1e3"] > 0 and r["leak_high_to_low"] >= 0
         assert np.isfinite(r["detail_transferred"])
     # ours_hv: its own prepared directory, the high band normalised per vertex; ours and ours_g04 share one
     meta = json.loads((tmp_path / "eval" / "prepared" / "ours_dr_norm_vertex" / "prepared.json").read_text())
     assert {b["name"]: b["representation"] for b in meta["bands"]} == {"high": "dr_norm_vertex", "low": "euclidean_std"}
-    assert sorted(p.name for p in (tmp_path / "eval" / "prepared").iterdir()) == ["euclidean", "ours",
-                                                                                  "ours_dr_norm_vertex"]
+    assert sorted(p.name for p in (tmp_path / "eval" / "prepared").iterdir()) == [
+        "euclidean", "ours", "ours_dr_norm_vertex", "ours_euclidean_std"]
     assert apps["diversity"]["ours γ=1"]["data"] > 0
     report = (tmp_path / "eval" / "report.md").read_text()
     assert "Band swap against the truth" in report and "figures/interpolation_ours" in report
-    assert len(list((tmp_path / "eval" / "figures").glob("edit_*.png"))) == 6
+    assert len(list((tmp_path / "eval" / "figures").glob("edit_*.png"))) == 8
+    # the swap rows: A, B, truth, transfer, |S - R_A| beside |T - A|, one figure per model, in the report
+    swaps = sorted((tmp_path / "eval" / "figures").glob("swap_*.png"))
+    assert len(swaps) == 4 and all(f"figures/{p.name}" in report for p in swaps)
 
 
 def test_evaluate_table2_architectures(tmp_path, ict_root):

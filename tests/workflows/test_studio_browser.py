@@ -75,6 +75,30 @@ def _press(page, handle, key: str) -> None:
     page.keyboard.press(key)
 
 
+def _keep(shot: Path, variable: str) -> None:
+    """Copy a screenshot to the path in environment ``variable`` (docs/ pictures), if set."""
+    target = os.environ.get(variable)
+    if target:
+        Path(target).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(shot, target)
+
+
+def _open(browser, studio):
+    """A page on the studio, once it is ready (connected, panel built, first decode shown, mesh drawn)."""
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    page.goto(studio.url)
+    page.get_by_text("decode #").first.wait_for(timeout=45_000)
+    note = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")
+    try:
+        note.first.wait_for(timeout=5_000)
+        note.first.locator("button").first.click()
+        note.first.wait_for(state="hidden", timeout=5_000)
+    except Exception:
+        pass  # no software-rendering notice (a GPU), or already gone
+    _wait(lambda: _drawn(_view(page)), 45, "the mesh on screen")
+    return page
+
+
 @pytest.fixture()
 def studio(request, tmp_path):
     """The studio on the tiny gamma-0 model, or on ``$SPECTRALMESH_STUDIO_MODEL`` (a gamma-0 model
@@ -102,18 +126,7 @@ def test_studio_in_headless_chromium(studio, tmp_path):
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=LAUNCH_ARGS)
         try:
-            page = browser.new_page(viewport={"width": 1280, "height": 800})
-            page.goto(studio.url)
-            # the page's own ready state: connected, the panel built, the first decode shown
-            page.get_by_text("decode #").first.wait_for(timeout=45_000)
-            note = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")
-            try:
-                note.first.wait_for(timeout=5_000)
-                note.first.locator("button").first.click()
-                note.first.wait_for(state="hidden", timeout=5_000)
-            except Exception:
-                pass  # no software-rendering notice (a GPU), or already gone
-            _wait(lambda: _drawn(_view(page)), 45, "the mesh on screen")
+            page = _open(browser, studio)
             shot0 = _view(page)
 
             # --- a low-band slider: End = +3 standard deviations along the first direction
@@ -177,7 +190,37 @@ def test_studio_in_headless_chromium(studio, tmp_path):
             assert studio.errors == 0
         finally:
             browser.close()
-    target = os.environ.get("SPECTRALMESH_STUDIO_SCREENSHOT")
-    if target:
-        Path(target).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(full, target)
+    _keep(full, "SPECTRALMESH_STUDIO_SCREENSHOT")
+
+
+def test_high_band_slider_moves_the_detail(studio, tmp_path):
+    """A high-band slider (issue 20): the decode follows it, the change shows on screen and lies in
+    the high band (exactly at gamma = 0). ``SPECTRALMESH_STUDIO_SCREENSHOT_HIGH=path.png`` keeps the
+    screenshot with the heat map of the change (docs/studio_high.png, from the demo's model)."""
+    st, model = studio.state, studio.state.model
+    exact = st.gamma == 0.0
+    high0 = st.codes["high"].copy()
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=LAUNCH_ARGS)
+        try:
+            page = _open(browser, studio)
+            page.get_by_text("heat map of the change").click()
+            page.get_by_text("change from the start mesh").first.wait_for(timeout=30_000)
+            shot0 = _view(page)
+            start = st.current.copy()
+            _press(page, studio.sliders["high"][0], "End")
+            want = st.directions["high"].moved(high0, 0, 3.0)
+            _wait(lambda: st.last is not None and np.allclose(st.decoded_codes["high"], want, atol=1e-9)
+                  and studio.pushed_serial >= st.last.serial, 30, "the decode of the moved high slider")
+            np.testing.assert_array_equal(st.decoded_codes["low"], st.library["train:0"].codes["low"])
+            _wait(lambda: _changed(shot0, _view(page)), 30, "the high-band change on screen")
+            full = tmp_path / "studio_high.png"
+            page.screenshot(path=str(full))
+            D = st.current - start
+            assert np.abs(D).max() > 0
+            share = _band_shares(model, D)
+            assert share["high"] > (1 - 1e-6 if exact else 0.5), share
+            assert studio.errors == 0
+        finally:
+            browser.close()
+    _keep(full, "SPECTRALMESH_STUDIO_SCREENSHOT_HIGH")

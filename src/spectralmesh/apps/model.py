@@ -70,6 +70,11 @@ class MeshModel:
     def gamma(self) -> float | None:
         return self.net.config.get("gamma", self.net.model_config.to_dict().get("gamma"))
 
+    def sees(self, band: str) -> list[str]:
+        """The other bands whose codes the decoder of ``band`` is conditioned on (section 5;
+        ``ModelConfig.condition_on``: all others for the paper's model)."""
+        return self.net.model_config.sees(band)
+
     @property
     def preset(self) -> str:
         """The preset (and overrides) the model was trained with, e.g. ``quick``."""

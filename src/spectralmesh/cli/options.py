@@ -58,6 +58,10 @@ def positive_float(text: str) -> float:
     return _float(text, lambda v: v > 0, "a finite number > 0")
 
 
+def nonneg_float(text: str) -> float:
+    return _float(text, lambda v: v >= 0, "a finite number >= 0")
+
+
 def unit_float(text: str) -> float:
     return _float(text, lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]")
 

@@ -34,7 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--k", type=positive_int, default=500, help="eigenvectors in the low band (default 500)")
     p.add_argument("--seed", type=nonneg_int, default=0, help="seed of the 85:5:10 split (when the dataset has none)")
-    p.add_argument("--high", default="dr_norm", help="representation of the high band (default dr_norm: per channel)")
+    p.add_argument("--high", default="euclidean_std",
+                   help="representation of the high band (default euclidean_std, this package's default since issue "
+                        "20; dr_norm: the paper's normalised DR, per channel; dr_norm_vertex: DR per vertex)")
     p.add_argument("--low", default="euclidean_std", help="representation of the low band (default euclidean_std)")
     p.add_argument("--single", default=None, metavar="REP",
                    help="no band split: one band with this representation (baselines)")

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from .options import add_overwrite, nonneg_int, positive_float, positive_int, unit_float
+from .options import add_overwrite, nonneg_float, nonneg_int, positive_float, positive_int, unit_float
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -18,7 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                                "with --resume, defaults to the one the run used")
     p.add_argument("--out", required=True, help="run / model directory")
     p.add_argument("--preset", default=None, choices=sorted(PRESETS),
-                   help="training preset (default paper: section 6 as written; quick: this package's short schedule)")
+                   help="training preset (default quick: this package's short schedule with the PCA-started linear path; "
+                        "paper: section 6 as written; pca: the closed-form linear model, no training)")
     p.add_argument("--gamma", type=unit_float, default=None, help="Conditioning Factor in [0, 1] (default 1.0)")
     p.add_argument("--epochs", type=nonneg_int, default=None, help="override the preset's epoch count")
     p.add_argument("--steps", type=positive_int, default=None, help="define the schedule by optimiser steps instead")
@@ -34,6 +35,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--vertex-bias", default=None, action=argparse.BooleanOptionalAction,
                    help="decoders' per-vertex output bias started at the mean (not in the paper; on in quick)")
     p.add_argument("--clip-grad", type=positive_float, default=None, help="clip each band's gradient norm")
+    p.add_argument("--linear-path", default=None, action=argparse.BooleanOptionalAction,
+                   help="a linear path per band started at its PCA model, beside the graph network (not in the "
+                        "paper; on in quick: the high code then carries the detail, docs/evaluation.md)")
+    p.add_argument("--conditioning", default=None, choices=["all", "coarser"],
+                   help="which other bands' codes each decoder sees (section 5): all (the paper's) or only the "
+                        "coarser ones (default in quick: the low decoder never sees the high code)")
+    p.add_argument("--linear-basis", default=None, choices=["euclidean", "features"],
+                   help="the linear path's code: principal coefficients of the band's Euclidean displacements "
+                        "(default) or of its features")
+    p.add_argument("--linear-lr", type=nonneg_float, default=None,
+                   help="learning rate of the linear maps relative to --lr (default 0: kept at the PCA start)")
     from ..nn.architectures import available_architectures
 
     p.add_argument("--arch", default=None, choices=available_architectures(),
@@ -90,6 +102,8 @@ def run(args: argparse.Namespace) -> int:
                 latent_channels=args.latent_channels, precision=args.precision, threads=args.threads,
                 lr=args.lr, batch_size=args.batch_size, steps=args.steps, vertex_bias=args.vertex_bias,
                 clip_grad=args.clip_grad, overwrite=args.overwrite, architecture=args.arch,
+                linear_path=args.linear_path, linear_basis=args.linear_basis, linear_lr=args.linear_lr,
+                conditioning=args.conditioning,
                 arch_options=arch_options)
     last = res.history[-1] if res.history else {}
     parts = [f"{k}={v:.4g}" for k, v in last.items() if k.startswith(("train_l1_", "val_l1_"))]

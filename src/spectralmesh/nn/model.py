@@ -77,11 +77,12 @@ class ModelConfig:
     architecture: str = "vcconv"
     arch_options: dict = field(default_factory=dict)
     linear_path: bool = False  # a PCA-started linear path per band (spectralmesh.nn.linear_path)
+    condition_on: dict | None = None  # band -> the other bands its decoder sees (None: all others, the paper)
 
     def __init__(self, bands: list, n_vertices: int, hidden: list[int] | None = None, n_latent: int = 8,
                  n_basis: int | None = None, stride: int | None = None, radius: int | None = None,
                  gamma: float = 1.0, vertex_bias: bool = True, architecture: str = "vcconv",
-                 arch_options: dict | None = None, linear_path: bool = False):
+                 arch_options: dict | None = None, linear_path: bool = False, condition_on: dict | None = None):
         self.bands = bands
         self.n_vertices = n_vertices
         self.hidden = [32, 64, 128, 128] if hidden is None else hidden
@@ -89,6 +90,8 @@ class ModelConfig:
         self.gamma = gamma
         self.vertex_bias = vertex_bias
         self.linear_path = bool(linear_path)
+        self.condition_on = None if condition_on is None else {str(k): [str(x) for x in v]
+                                                                for k, v in dict(condition_on).items()}
         self.architecture = str(architecture)
         opts = dict(arch_options or {})
         for k, v in (("n_basis", n_basis), ("stride", stride), ("radius", radius)):
@@ -112,6 +115,19 @@ class ModelConfig:
         self.hidden = [int(h) for h in self.hidden]
         self.n_vertices, self.n_latent = int(self.n_vertices), int(self.n_latent)
         self.arch_options = get_architecture(self.architecture).options(self.arch_options)
+        if self.condition_on is not None:
+            for k, v in self.condition_on.items():
+                bad = [x for x in [k, *v] if x not in names] + ([k] if k in v else [])
+                if bad:
+                    raise SpectralMeshError(f"model: condition_on {self.condition_on}: {bad[0]!r} is not another band "
+                                            f"of {names}")
+
+    def sees(self, name: str) -> list[str]:
+        """The other bands whose codes decoder ``name`` is conditioned on (section 5)."""
+        others = [b.name for b in self.bands if b.name != name]
+        if self.condition_on is None:
+            return others
+        return [b for b in others if b in self.condition_on.get(name, [])]
 
     # --- read-only views of the architecture options (transition) ---------------------
     @property
@@ -268,9 +284,12 @@ class SpectralMeshVAE(nn.Module):
                       detach_others: bool = False, rows=None) -> torch.Tensor:
         """The code decoder ``name`` sees: its own channels, the others conditioned (section 5)."""
         cols = []
+        seen = set(self.config.sees(name))
         for other in self.band_names:
             z = parts[other]
-            if other != name:
+            if other != name and other not in seen:
+                z = torch.zeros_like(z)  # not conditioned on this band at all (ModelConfig.condition_on)
+            elif other != name:
                 if detach_others:
                     z = z.detach()
                 if self.training:

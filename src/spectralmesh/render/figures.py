@@ -221,3 +221,27 @@ def figure_reconstruction_rows(reference, reconstructions: Mapping[str, np.ndarr
         tiles.append(row)
     bars = [s for s, on in ((l1_scale, show_l1), (dame_scale, show_dame)) if on]
     return figure_grid(tiles, row_labels=row_labels, col_labels=cols, colorbars=bars, title=title, path=path)
+
+
+def figure_swap_rows(A, B, T, S, R_A, F, row_labels: Sequence[str] | None = None, view="front",
+                     framing: Framing | None = None, size=TILE, backend: str = "auto", cmap: str = DEFAULT_CMAP,
+                     title: str | None = None, path=None) -> np.ndarray:
+    """Band-swap rows (issue 20): per pair A, B, the truth T, the transfer S, then |S - R_A| beside
+    |T - A| (per-vertex displacement length, on **one** colour scale, drawn on A), so what the swap
+    moved can be compared with what it should have moved. All (R, N, 3) in one frame."""
+    A, B, T, S, R_A = (np.asarray(x, dtype=np.float64) for x in (A, B, T, S, R_A))
+    if not (A.shape == B.shape == T.shape == S.shape == R_A.shape) or A.ndim != 3:
+        raise SpectralMeshError("swap rows need A, B, T, S and R_A of one (R, N, 3) shape")
+    moved = np.linalg.norm(S - R_A, axis=2)
+    truth = np.linalg.norm(T - A, axis=2)
+    scale = ColorScale.from_values([moved, truth], cmap=cmap, label="|displacement|")
+    fr = framing or Framing.from_meshes(np.concatenate([A, B, T, S]).reshape(-1, 3), view=view,
+                                        aspect=size[0] / size[1])
+    tiles = []
+    for r in range(len(A)):
+        row = [render_mesh(m[r], F, framing=fr, size=size, backend=backend) for m in (A, B, T, S)]
+        row += [render_mesh(A[r], F, framing=fr, size=size, backend=backend, colors=scale.colors(v[r]))
+                for v in (moved, truth)]
+        tiles.append(row)
+    cols = ["A (shape)", "B (detail)", "truth T", "transfer S", "|S - R_A|: moved", "|T - A|: should move"]
+    return figure_grid(tiles, row_labels=row_labels, col_labels=cols, colorbars=[scale], title=title, path=path)

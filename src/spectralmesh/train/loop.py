@@ -56,7 +56,7 @@ from .data import PreparedData, read_prepared
 from .cores import REFRESH_STEPS
 from .distributed import SINGLE, DistInfo, shard, wrap
 from .lock import LOCK_NAME, RunLock
-from .presets import Preset, Schedule, default_latent_channels, get_preset, preset_from_dict
+from .presets import DEFAULT_PRESET, Preset, Schedule, default_latent_channels, get_preset, preset_from_dict
 
 LOSSES_CSV = "losses.csv"
 #: on CUDA, features up to this size are copied once into page-locked memory; larger sets stay
@@ -154,7 +154,19 @@ def build_model_config(data: PreparedData, preset: Preset, gamma: float, latent_
     arch = get_architecture(preset.architecture)
     return ModelConfig(bands=bands, n_vertices=data.n_vertices, hidden=list(preset.hidden), n_latent=preset.n_latent,
                        architecture=preset.architecture, arch_options=arch.options(preset.arch_options),
-                       gamma=float(gamma), vertex_bias=preset.vertex_bias, linear_path=preset.linear_path)
+                       gamma=float(gamma), vertex_bias=preset.vertex_bias, linear_path=preset.linear_path,
+                       condition_on=conditioning_map(data.bands, preset.conditioning))
+
+
+def conditioning_map(bands: list[dict], mode: str) -> dict | None:
+    """``ModelConfig.condition_on`` for a preset's ``conditioning``: None for "all" (the paper's:
+    every decoder sees every other band's code); for "coarser", each band's decoder sees only the
+    bands below it in frequency (``k_start`` smaller): the detail is conditioned on the shape,
+    the shape never on the detail."""
+    if mode == "all" or len(bands) < 2:
+        return None
+    start = {b["name"]: int(b.get("k_start") or 0) for b in bands}
+    return {n: [m for m in start if start[m] < s] for n, s in start.items()}
 
 
 def history_csv(history: list[dict]) -> str:
@@ -229,7 +241,7 @@ def resolve_settings(prepared, out, preset: str | None = None, gamma: float | No
     if not resume:
         # a fresh run's epoch count is a preset field (a step-defined preset then spreads its lr
         # decay over those epochs); when resuming, ``epochs`` is the new target of the stored schedule
-        pst = get_preset(preset or "paper", precision=precision, epochs=epochs, **preset_overrides)
+        pst = get_preset(preset or DEFAULT_PRESET, precision=precision, epochs=epochs, **preset_overrides)
         if prepared is None:
             raise SpectralMeshError("train: PREPARED is required (unless --resume)")
         return RunSettings(prepared=Path(prepared), out=out, preset=pst, gamma=1.0 if gamma is None else float(gamma),
@@ -557,7 +569,7 @@ def train(prepared: str | Path | None, out: str | Path, preset: str | None = Non
           log: Callable[[str], None] | None = None, overwrite: bool = False, **preset_overrides) -> TrainResult:
     """Train the band VAEs on a prepared directory into the model directory ``out``.
 
-    ``preset`` defaults to ``paper``; ``preset_overrides`` (e.g. ``lr``, ``batch_size``, ``steps``,
+    ``preset`` defaults to ``quick`` (:data:`DEFAULT_PRESET`); ``preset_overrides`` (e.g. ``lr``, ``batch_size``, ``steps``,
     ``vertex_bias``) replace preset fields. A fresh run needs an empty ``out`` (``overwrite``
     replaces a previous run there); ``resume`` continues it with its stored settings (conflicting
     ones are an error). ``epochs`` overrides the epoch count, also when resuming (train on up to

@@ -14,6 +14,19 @@ from the epoch count), a linear warm-up over the first 5 % of the steps, gradien
 clipping at 1.0 per band, the decoders' per-vertex output bias started at the mean features
 (``vertex_bias``), and bf16 autocast where the CPU has native bf16 (``precision="auto"``).
 
+Since issue 20 ``quick`` also has the **linear path** (``linear_path``: each band's code starts as
+the whitened principal coefficients of the band's Euclidean displacements, decoded by a frozen
+closed-form linear map beside the graph decoder, :mod:`spectralmesh.nn.linear_path`) and
+**coarser conditioning** (``conditioning="coarser"``: the high decoder sees the low code, masked
+by gamma as in section 5; the low decoder never sees the high code). Both depart from the paper
+and are measured in docs/evaluation.md (the detail ablation): without them the high code carried
+no detail (tau = 0.000), with them 0.39 of it, and a high-code swap moved the low band by 5 % of
+a low-code swap with the paper's two-way conditioning, 0 with the coarser one.
+``--no-linear-path`` and ``--preset paper`` give the paper's model.
+
+``pca`` is the closed-form linear reference: architecture ``linear`` (the linear path alone),
+zero epochs: each band's PCA model with the networks' code sizes, fitted in seconds.
+
 ``tiny`` is for the tests: a narrow network (channels 8-16, 8 basis matrices), 20 epochs.
 
 Any field can be overridden (``get_preset("paper", vertex_bias=True)``; the CLI's ``--lr``,
@@ -51,6 +64,7 @@ class Preset:
     linear_path: bool = False  # a linear path per band started at its PCA model (spectralmesh.nn.linear_path)
     linear_basis: str = "euclidean"  # its code: principal coefficients of the band's "euclidean" displacements or its "features"
     linear_lr: float = 0.0  # learning rate of the linear maps relative to lr (0: they stay the closed-form PCA)
+    conditioning: str = "all"  # "all": each decoder sees every other band's code (4.2); "coarser": only lower bands'
 
     def __post_init__(self):
         if (self.epochs is None) == (self.steps is None):
@@ -74,6 +88,9 @@ class Preset:
         if self.linear_basis not in ("euclidean", "features"):
             raise SpectralMeshError(f"preset {self.name!r}: linear_basis must be 'euclidean' or 'features', "
                                     f"got {self.linear_basis!r}")
+        if self.conditioning not in ("all", "coarser"):
+            raise SpectralMeshError(f"preset {self.name!r}: conditioning must be 'all' or 'coarser', "
+                                    f"got {self.conditioning!r}")
         if self.batch_size < 1:
             raise SpectralMeshError(f"preset {self.name!r}: batch_size must be >= 1, got {self.batch_size}")
 
@@ -116,12 +133,17 @@ class Schedule:
 PRESETS: dict[str, Preset] = {
     "paper": Preset(name="paper", epochs=500, lr=1e-4, lr_decay=0.99, arch_options={"n_basis": 35}),
     "quick": Preset(name="quick", steps=240, lr=1e-3, lr_decay=None, lr_final=0.2, warmup=0.05, clip_grad=1.0,
-                    precision="auto", vertex_bias=True, linear_path=True, arch_options={"n_basis": 35}),
+                    precision="auto", vertex_bias=True, linear_path=True, conditioning="coarser",
+                    arch_options={"n_basis": 35}),
     "pca": Preset(name="pca", epochs=0, lr=1e-3, lr_decay=1.0, vertex_bias=True, linear_path=True,
                   architecture="linear", arch_options={}),
     "tiny": Preset(name="tiny", epochs=20, lr=1e-2, lr_decay=1.0, batch_size=4, hidden=(8, 16, 16, 16),
                    arch_options={"n_basis": 8}),
 }
+
+
+#: what ``train`` uses without ``--preset`` (and the demo, the evaluation and the studio's models)
+DEFAULT_PRESET = "quick"
 
 
 def get_preset(name: str, **overrides) -> Preset:

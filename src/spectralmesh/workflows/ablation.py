@@ -11,6 +11,7 @@ from those files; a test checks that the docs hold exactly what it writes.
     python -m spectralmesh.workflows.ablation run --data runs/multi300 --work runs/abl \\
         --results docs/evaluation/ablation base fp32 hv lin
     python -m spectralmesh.workflows.ablation table docs/evaluation/ablation
+    python -m spectralmesh.workflows.ablation write-docs docs/evaluation/ablation docs/evaluation.md README.md
 
 Heavy (each run trains a model: minutes on 2 cores); never run by the tests.
 """
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import platform
 import time
 from pathlib import Path
@@ -25,8 +27,11 @@ from pathlib import Path
 from ..errors import SpectralMeshError
 
 #: name -> (what changes from the base, high-band representation, preset, overrides of train())
-#: ``base`` is the `quick` preset as it was before issue 20 (no linear path), gamma = 1, seed 0.
-_OLD = {"linear_path": False}
+#: ``base`` is the `quick` preset as it was before issue 20 (no linear path, the paper's two-way
+#: conditioning, the high band as DR), gamma = 1, seed 0. The ``lin*`` rows before ``lin_c`` ran with
+#: two-way conditioning (``conditioning`` "all"), the ``*_c*`` rows with "coarser" (the new default).
+_OLD = {"linear_path": False, "conditioning": "all"}
+_ALL = {"conditioning": "all"}
 CONFIGS: dict[str, tuple[str, str, str, dict]] = {
     "base": ("quick before issue 20 (bf16, DR per channel, gamma 1, 240 steps)", "dr_norm", "quick", {**_OLD}),
     "base_g04": ("gamma 0.4", "dr_norm", "quick", {**_OLD, "gamma": 0.4}),
@@ -34,16 +39,39 @@ CONFIGS: dict[str, tuple[str, str, str, dict]] = {
     "fp32": ("fp32 instead of bf16", "dr_norm", "quick", {**_OLD, "precision": "fp32"}),
     "hv": ("high band DR normalised per vertex", "dr_norm_vertex", "quick", {**_OLD}),
     "steps960": ("4x the steps (960)", "dr_norm", "quick", {**_OLD, "steps": 960}),
-    "lin": ("+ linear path started at PCA (the new default)", "dr_norm", "quick", {}),
-    "lin_g04": ("linear path, gamma 0.4", "dr_norm", "quick", {"gamma": 0.4}),
-    "lin_g0": ("linear path, gamma 0", "dr_norm", "quick", {"gamma": 0.0}),
-    "lin_hv": ("linear path, high band DR per vertex", "dr_norm_vertex", "quick", {}),
-    "lin_fp32": ("linear path, fp32", "dr_norm", "quick", {"precision": "fp32"}),
-    "lin_s1": ("linear path, seed 1", "dr_norm", "quick", {"seed": 1}),
-    "lin_g04_s1": ("linear path, gamma 0.4, seed 1", "dr_norm", "quick", {"gamma": 0.4, "seed": 1}),
-    "pca": ("linear path alone, 0 steps (= spectral_pca)", "dr_norm", "pca", {}),
-    "pca_feat": ("linear path alone, code = PCA of the DR features", "dr_norm", "pca", {"linear_basis": "features"}),
-    "pca_eh": ("linear path alone, high band as std. Euclidean", "euclidean_std", "pca", {}),
+    "lin": ("+ linear path started at PCA (frozen), high band DR", "dr_norm", "quick", {**_ALL}),
+    "lin_g04": ("linear path, gamma 0.4", "dr_norm", "quick", {**_ALL, "gamma": 0.4}),
+    "lin_g0": ("linear path, gamma 0", "dr_norm", "quick", {**_ALL, "gamma": 0.0}),
+    "lin_hv": ("linear path, high band DR per vertex", "dr_norm_vertex", "quick", {**_ALL}),
+    "lin_feat": ("linear path, code = PCA of the DR features", "dr_norm", "quick", {**_ALL, "linear_basis": "features"}),
+    "lin_eh": ("linear path, high band as std. Euclidean", "euclidean_std", "quick", {**_ALL}),
+    "lin_eh_g04": ("linear path, high band std. Euclidean, gamma 0.4", "euclidean_std", "quick", {**_ALL, "gamma": 0.4}),
+    "lin_eh_s1": ("linear path, high band std. Euclidean, seed 1", "euclidean_std", "quick", {**_ALL, "seed": 1}),
+    "lin_eh_g04_s1": ("linear path, high band std. Euclidean, gamma 0.4, seed 1", "euclidean_std", "quick",
+                      {**_ALL, "gamma": 0.4, "seed": 1}),
+    "lin_fp32": ("linear path, fp32", "dr_norm", "quick", {**_ALL, "precision": "fp32"}),
+    "lin_s1": ("linear path, seed 1", "dr_norm", "quick", {**_ALL, "seed": 1}),
+    "lin_g04_s1": ("linear path, gamma 0.4, seed 1", "dr_norm", "quick", {**_ALL, "gamma": 0.4, "seed": 1}),
+    "lin_c": ("linear path, coarser conditioning (low decoder never sees the high code)", "dr_norm", "quick",
+              {"conditioning": "coarser"}),
+    "lin_c_g04": ("linear path, coarser conditioning, gamma 0.4", "dr_norm", "quick",
+                  {"conditioning": "coarser", "gamma": 0.4}),
+    "lin_c_s1": ("linear path, coarser conditioning, seed 1", "dr_norm", "quick", {"conditioning": "coarser", "seed": 1}),
+    "lin_c_g04_s1": ("linear path, coarser conditioning, gamma 0.4, seed 1", "dr_norm", "quick",
+                     {"conditioning": "coarser", "gamma": 0.4, "seed": 1}),
+    "lin_eh_c": ("linear path, high band std. Euclidean, coarser conditioning", "euclidean_std", "quick",
+                 {"conditioning": "coarser"}),
+    "lin_eh_c_g04": ("linear path, high band std. Euclidean, coarser conditioning, gamma 0.4", "euclidean_std",
+                     "quick", {"conditioning": "coarser", "gamma": 0.4}),
+    "lin_eh_c_s1": ("linear path, high band std. Euclidean, coarser conditioning, seed 1", "euclidean_std", "quick",
+                    {"conditioning": "coarser", "seed": 1}),
+    "lin_eh_c_g04_s1": ("linear path, high band std. Euclidean, coarser conditioning, gamma 0.4, seed 1",
+                        "euclidean_std", "quick", {"conditioning": "coarser", "gamma": 0.4, "seed": 1}),
+    "pca": ("linear path alone (closed form), high band DR", "dr_norm", "pca", {}),
+    "pca_feat": ("linear path alone (closed form), high band DR, code = PCA of the DR features", "dr_norm", "pca",
+                 {"linear_basis": "features"}),
+    "pca_eh": ("linear path alone (closed form), high band std. Euclidean (= spectral_pca)", "euclidean_std", "pca",
+               {}),
 }
 COLUMNS = ("config", "what changes", "test L1", "test DAME*", "tau", "leak high→low", "leak low→high", "train s")
 
@@ -57,13 +85,69 @@ def _prepared(data: Path, work: Path, high: str, k: int, seed: int) -> Path:
                    say=lambda m: print(f"[ablation] prepare: {m}", flush=True))
 
 
+def band_l1(run: str | Path, prepared: str | Path, batch: int = 32) -> dict:
+    """Per split (train, val) and band: the model's L1 of eq. 7 in physical units (codes = the
+    posterior means) beside the L1 of predicting every mesh by the training mean features."""
+    import torch
+
+    from ..train.artefact import load_model
+    from ..train.data import read_prepared
+
+    net = load_model(run).module.eval()
+    d = read_prepared(prepared)
+    mean = {b: t.float().mean(0) for b, t in d.features["train"].items()}
+    out = {}
+    for split in ("train", "val"):
+        err = {b: 0.0 for b in mean}
+        base = {b: 0.0 for b in mean}
+        n = d.n(split)
+        for i in range(0, n, batch):
+            f = {b: t[i:i + batch].float() for b, t in d.features[split].items()}
+            with torch.no_grad():
+                y = net(f, sample=False)["out"]
+            for b in f:
+                err[b] += float((d.scale[b] * (y[b].float() - f[b])).abs().mean()) * len(f[b])
+                base[b] += float((d.scale[b] * (mean[b] - f[b])).abs().mean()) * len(f[b])
+        out[split] = {b: {"model": err[b] / n, "mean_predictor": base[b] / n} for b in mean}
+    return out
+
+
+def score_run(name: str, data: str | Path, work: str | Path) -> dict:
+    """Test split, band swaps and per-band L1 of the trained run of configuration ``name``."""
+    from ..apps.model import MeshModel
+    from ..eval.swap import band_swap_scores
+    from ..metrics.scoring import score_reconstructions
+    from ..prepared import load_aligned, split_names
+
+    what, high, _, _ = CONFIGS[name]
+    work = Path(work)
+    prep = work / "prepared" / high
+    model = MeshModel.load(work / "runs" / name)
+    test = load_aligned(prep, "test")
+    rec = score_reconstructions(model.reconstruct(test), test, model.faces)
+    sw = band_swap_scores(model, data, split_names(prep, "test"))
+    return {"test": {m: rec[m] for m in ("l1_x1e3", "dame_x1e2", "dihedral_x1e2")},
+            "swap": {k2: sw[k2] for k2 in ("detail_transferred", "leak_high_to_low", "leak_low_to_high",
+                                           "leak_high_to_low_median", "leak_low_to_high_median", "n")},
+            "tau_per_pair": sw["detail_transferred_per_pair"], "band_l1": band_l1(work / "runs" / name, prep)}
+
+
+def rescore(name: str, data: str | Path, work: str | Path, results: str | Path) -> dict:
+    """Score an existing run again (no training) and update ``<results>/<name>.json`` (its training
+    settings and time are kept)."""
+    from ..io.files import read_json, write_json
+
+    path = Path(results) / f"{name}.json"
+    doc = read_json(path, "ablation result")
+    doc.update(score_run(name, data, work))
+    write_json(path, doc)
+    return doc
+
+
 def run_config(name: str, data: str | Path, work: str | Path, results: str | Path, k: int = 500) -> dict:
     """Prepare (cached), train and score configuration ``name``; writes ``<results>/<name>.json``."""
     from ..apps.model import MeshModel
-    from ..eval.swap import band_swap_scores
     from ..io.files import write_json
-    from ..metrics.scoring import score_reconstructions
-    from ..prepared import load_aligned, split_names
     from ..train.loop import train
 
     if name not in CONFIGS:
@@ -80,22 +164,120 @@ def run_config(name: str, data: str | Path, work: str | Path, results: str | Pat
           overwrite=True, **over)
     t_train = time.perf_counter() - t0
     model = MeshModel.load(work / "runs" / name)
-    test = load_aligned(prep, "test")
-    rec = score_reconstructions(model.reconstruct(test), test, model.faces)
-    sw = band_swap_scores(model, data, split_names(prep, "test"))
     doc = {"name": name, "what": what, "high": high, "preset": model.net.config.get("preset_description", preset),
            "gamma": gamma, "seed": seed, "precision": model.net.config.get("training", {}).get("precision"),
            "train_seconds": t_train, "machine": f"{platform.machine()}, {_cores()} cores",
-           "test": {m: rec[m] for m in ("l1_x1e3", "dame_x1e2", "dihedral_x1e2")},
-           "swap": {k2: sw[k2] for k2 in ("detail_transferred", "leak_high_to_low", "leak_low_to_high",
-                                           "leak_high_to_low_median", "leak_low_to_high_median", "n")},
-           "tau_per_pair": sw["detail_transferred_per_pair"]}
+           **score_run(name, data, work)}
     results.mkdir(parents=True, exist_ok=True)
     write_json(results / f"{name}.json", doc)
-    print(f"[ablation] {name}: test L1 {rec['l1_x1e3']:.3f} DAME* {rec['dame_x1e2']:.3f} tau "
+    t, sw = doc["test"], doc["swap"]
+    print(f"[ablation] {name}: test L1 {t['l1_x1e3']:.3f} DAME* {t['dame_x1e2']:.3f} tau "
           f"{sw['detail_transferred']:.3f} leak h->l {sw['leak_high_to_low']:.4f} l->h {sw['leak_low_to_high']:.3f} "
           f"({t_train:.0f} s)", flush=True)
     return doc
+
+
+def swap_figure(name: str, data: str | Path, work: str | Path, out: str | Path, rows: int = 2,
+                zoom: bool = True) -> Path:
+    """The swap rows (:func:`spectralmesh.workflows.figures.swap_figures`) of configuration ``name``'s
+    model on the test pairs, written to ``out``."""
+    import shutil
+    import tempfile
+
+    from ..apps.model import MeshModel
+    from ..prepared import split_names
+    from .figures import swap_figures
+
+    what, high, _, _ = CONFIGS[name]
+    work = Path(work)
+    names = split_names(work / "prepared" / high, "test")
+    with tempfile.TemporaryDirectory() as tmp:
+        (p, _), = swap_figures({name: MeshModel.load(work / "runs" / name)}, data, names, Path(tmp), n_rows=rows,
+                               tile=(340, 260), zoom=zoom)
+        out = Path(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(p, out)
+    return out
+
+
+def dr_linear_diagnostic(data: str | Path, work: str | Path, results: str | Path) -> dict:
+    """Why a linear code moves less detail through DR than through Euclidean coordinates.
+
+    On the closed-form ``pca`` run (high band DR, code = whitened principal coefficients of the
+    Euclidean high band, :func:`~spectralmesh.nn.linear_path.pca_start`): tau of its swaps; tau when
+    its DR decoder gets the *true* Euclidean codes of A and B (the decoder's share of the loss);
+    tau of the Euclidean linear model itself; how well the DR encoder predicts the Euclidean codes
+    (R², train and test); and encoders ridge-regressed from the DR features onto the Euclidean codes
+    (relative validation error of the codes, tau). Writes ``<results>/dr_linear.json``.
+    """
+    import numpy as np
+    import torch
+
+    from ..apps.model import MeshModel
+    from ..eval.swap import detail_transferred, swap_pairs, swap_truth
+    from ..io.files import write_json
+    from ..prepared import load_aligned, split_names
+    from ..train.data import read_prepared
+    from ..train.loop import band_displacements
+
+    work = Path(work)
+    prep = work / "prepared" / "dr_norm"
+    m = MeshModel.load(work / "runs" / "pca")
+    pipe = m.pipeline
+    A, B, T = swap_truth(data, swap_pairs(split_names(prep, "test")))
+    Aa, Ba, Ta = (m.frame.align(X)[0] for X in (A, B, T))
+    E = band_displacements(prep, "train")["high"].reshape(-1, pipe.n_vertices * 3)
+    n = len(E)
+    mu = E.mean(0)
+    _, S, Vt = torch.linalg.svd(E - mu, full_matrices=False)
+    V, sig = Vt[:32].T, S[:32] / np.sqrt(n - 1)
+
+    def ecodes(X):  # whitened Euclidean principal coefficients of the meshes' high band
+        h = torch.from_numpy(pipe.split(X)["high"] - pipe.mean).reshape(len(X), -1)
+        return ((h - mu) @ V / sig).numpy()
+
+    def r2(pred, ref):
+        return float(1 - ((pred - ref) ** 2).sum() / ((ref - ref.mean(0)) ** 2).sum())
+
+    Atr = load_aligned(prep, "train")
+    ctr, etr = m.encode(Atr)["high"], ecodes(Atr)
+    W, *_ = np.linalg.lstsq(etr, ctr, rcond=None)  # the model's code axes against the Euclidean ones
+    cA, cB = m.encode(Aa), m.encode(Ba)
+
+    def tau(hA, hB):
+        S_ = m.decode({"low": cA["low"], "high": hB})
+        R_ = m.decode({"low": cA["low"], "high": hA})
+        return float(np.nanmean(detail_transferred(S_, R_, Aa, Ta)))
+
+    out = {"tau_model": tau(cA["high"], cB["high"]),
+           "tau_true_codes_dr_decoder": tau(ecodes(Aa) @ W, ecodes(Ba) @ W),
+           "encoder_r2_train": r2(ctr, etr @ W), "encoder_r2_test": r2(cB["high"], ecodes(Ba) @ W)}
+    R = m.decode(cA)
+    d = ((ecodes(Ba) - ecodes(Aa)) * sig.numpy()) @ V.numpy().T
+    filt = pipe.split(d.reshape(Aa.shape) + pipe.mean)["high"] - pipe.mean
+    out["tau_euclidean_linear"] = float(np.nanmean(detail_transferred(R + filt, R, Aa, Ta)))
+    dd = read_prepared(prep)
+    s = torch.broadcast_to(dd.scale["high"].double(), (pipe.n_vertices, dd.scale["high"].shape[-1])).reshape(-1)
+    X = dd.features["train"]["high"].double().reshape(n, -1)
+    fmean = X.mean(0)
+    Y = (X - fmean) * s
+    G = Y @ Y.T
+    Zv = ecodes(load_aligned(prep, "val"))
+    Yv = (dd.features["val"]["high"].double().reshape(dd.n("val"), -1) - fmean) * s
+
+    def feats(Xm):
+        return (torch.from_numpy(pipe.encode(Xm)["high"]).double().reshape(len(Xm), -1) - fmean) * s
+
+    ridge = []
+    for rho in (1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0):
+        We = torch.linalg.solve(G + rho * G.diagonal().mean() * torch.eye(n, dtype=G.dtype), torch.from_numpy(etr)).T @ Y
+        verr = float((((Yv @ We.T).numpy() - Zv) ** 2).mean() / (Zv ** 2).mean())
+        ridge.append({"rho": rho, "val_code_rel_error": verr,
+                      "tau": tau((feats(Aa) @ We.T).numpy() @ W, (feats(Ba) @ We.T).numpy() @ W)})
+    out["ridge_encoders"] = ridge
+    Path(results).mkdir(parents=True, exist_ok=True)
+    write_json(Path(results) / "dr_linear.json", out)
+    return out
 
 
 def _cores() -> int:
@@ -114,9 +296,46 @@ def table(results: str | Path, names: list[str] | None = None) -> str:
         s = d["swap"]
         tau = "—" if s["detail_transferred"] is None else f"{s['detail_transferred']:.3f}"
         rows.append("| " + " | ".join([
-            f"`{n}`", d["what"], f"{d['test']['l1_x1e3']:.3f}", f"{d['test']['dame_x1e2']:.3f}", tau,
+            f"`{n}`", CONFIGS[n][0] if n in CONFIGS else d["what"], f"{d['test']['l1_x1e3']:.3f}", f"{d['test']['dame_x1e2']:.3f}", tau,
             f"{s['leak_high_to_low']:.4f}", f"{s['leak_low_to_high']:.3f}", f"{d['train_seconds']:.0f}"]) + " |")
     return "\n".join(rows) + "\n"
+
+
+def band_table(results: str | Path, names: list[str]) -> str:
+    """Per configuration and band: L1 (x1e-3, physical units of eq. 7) on train and validation,
+    beside the mean predictor's (what fitting the band achieved, and what generalised)."""
+    results = Path(results)
+    head = ["config", "band", "train L1", "train L1, mean", "val L1", "val L1, mean"]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for n in names:
+        d = json.loads((results / f"{n}.json").read_text())
+        for b, tr in d["band_l1"]["train"].items():
+            va = d["band_l1"]["val"][b]
+            rows.append("| " + " | ".join([f"`{n}`", b] + [f"{1e3 * x:.3f}" for x in (
+                tr["model"], tr["mean_predictor"], va["model"], va["mean_predictor"])]) + " |")
+    return "\n".join(rows) + "\n"
+
+
+def _block(results, names: str) -> str:
+    if names.startswith("bands:"):
+        return band_table(results, names[len("bands:"):].split(","))
+    return table(results, None if names == "all" else names.split(","))
+
+
+BLOCK = re.compile(r"(<!-- ablation-table (\S+) -->\n)(.*?)(<!-- /ablation-table -->)", flags=re.S)
+
+
+def write_docs(results: str | Path, files: list[str | Path]) -> list[Path]:
+    """Rewrite every ``<!-- ablation-table NAMES -->`` block of ``files`` (NAMES: ``all`` or a comma
+    list of configurations) with :func:`table` of ``results``; returns the files that changed."""
+    changed = []
+    for f in map(Path, files):
+        text = f.read_text()
+        new = BLOCK.sub(lambda m: m.group(1) + _block(results, m.group(2)) + m.group(4), text)
+        if new != text:
+            f.write_text(new)
+            changed.append(f)
+    return changed
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -130,12 +349,41 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--k", type=int, default=500)
     t = sub.add_parser("table", help="print the markdown table of the results")
     t.add_argument("results")
+    dg = sub.add_parser("dr-diagnostic", help="why a linear code moves less detail through DR (needs the pca run)")
+    dg.add_argument("--data", required=True)
+    dg.add_argument("--work", required=True)
+    dg.add_argument("--results", required=True)
+    rs = sub.add_parser("rescore", help="score existing runs again (no training), updating their JSON")
+    rs.add_argument("names", nargs="+", choices=sorted(CONFIGS))
+    rs.add_argument("--data", required=True)
+    rs.add_argument("--work", required=True)
+    rs.add_argument("--results", required=True)
+    f = sub.add_parser("figure", help="the swap rows of a trained configuration (A, B, T, S, |S - R_A|, |T - A|)")
+    f.add_argument("name", choices=sorted(CONFIGS))
+    f.add_argument("--data", required=True)
+    f.add_argument("--work", required=True)
+    f.add_argument("--out", required=True, help="PNG to write")
+    f.add_argument("--rows", type=int, default=2)
+    w = sub.add_parser("write-docs", help="rewrite the generated tables of markdown files")
+    w.add_argument("results")
+    w.add_argument("files", nargs="+")
     a = ap.parse_args(argv)
     if a.cmd == "run":
         for n in a.names:
             run_config(n, a.data, a.work, a.results, k=a.k)
-    else:
+    elif a.cmd == "dr-diagnostic":
+        print(json.dumps(dr_linear_diagnostic(a.data, a.work, a.results), indent=1))
+    elif a.cmd == "rescore":
+        for n in a.names:
+            d = rescore(n, a.data, a.work, a.results)
+            print(f"[ablation] {n} rescored: tau {d['swap']['detail_transferred']:.3f}", flush=True)
+    elif a.cmd == "figure":
+        print(swap_figure(a.name, a.data, a.work, a.out, a.rows))
+    elif a.cmd == "table":
         print(table(a.results), end="")
+    else:
+        for f in write_docs(a.results, a.files):
+            print(f"rewrote the tables of {f}")
     return 0
 
 

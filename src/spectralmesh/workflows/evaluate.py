@@ -4,6 +4,9 @@ Variants, all trained with the same preset on the same split:
   ours            two bands (k = 500): normalised DR high band (per channel, sec. 4.1.2) + standardised
                   Euclidean low band, γ = 1
   ours_g04        the same with γ = 0.4 (section 6's partial conditioning)
+  ours_e          this package's default model (issue 20): both bands standardised Euclidean, the
+                  PCA-started linear path of the preset (``quick``), γ = 1
+  ours_e_g04      the same with γ = 0.4
   ours_hv         ours (γ = 1) with the high band's DR normalised per vertex (beyond the paper: on data
                   whose detail touches a few patches, it lets the high code carry the detail)
   dr_norm         one vcConv VAE (Z = 64) on DR normalised per channel   ("DR" in Table 3)
@@ -39,6 +42,8 @@ LABELS = {
     "ours": "Ours (spectral, γ=1)",
     "ours_g04": "Ours (spectral, γ=0.4)",
     "ours_hv": "Ours (γ=1, high band DR per vertex)",
+    "ours_e": "Ours, default bands (high std. Euclidean, γ=1)",
+    "ours_e_g04": "Ours, default bands (high std. Euclidean, γ=0.4)",
     "dr_norm": "DR (normalised per channel)",
     "dr_norm_vertex": "DR (normalised per vertex)",
     "euclidean_std": "Euclidean Std.",
@@ -52,7 +57,7 @@ LABELS = {
 }
 #: variant -> (representation of its single band, or None for the two-band model; architecture)
 SPECS = {"ours": (None, "vcconv"), "ours_g04": (None, "vcconv"), "ours_hv": (None, "vcconv"),
-         "spectral_pca": (None, "linear"),
+         "spectral_pca": (None, "linear"), "ours_e": (None, "vcconv"), "ours_e_g04": (None, "vcconv"),
          "dr_norm": ("dr_norm", "vcconv"),
          "dr_norm_vertex": ("dr_norm_vertex", "vcconv"), "euclidean_std": ("euclidean_std", "vcconv"),
          "euclidean": ("euclidean", "vcconv"), "dr": ("dr", "vcconv"), "spiralnet": ("euclidean_std", "spiralnet"),
@@ -62,10 +67,11 @@ DEFAULT_VARIANTS = ("ours", "ours_g04", "spectral_pca", "dr_norm", "dr_norm_vert
 #: the paper's Table 2: ours and four architectures (Mesh Autoencoder = vcConv on Euclidean coordinates)
 TABLE2_VARIANTS = ("ours", "euclidean", "spiralnet", "neural3dmm", "feastnet")
 #: the two-band variants: γ, the high band's representation, and their name in the applications' tables
-GAMMA = {"ours": 1.0, "ours_g04": 0.4, "ours_hv": 1.0, "spectral_pca": 1.0}
-HIGH_REP = {"ours": "dr_norm", "ours_g04": "dr_norm", "ours_hv": "dr_norm_vertex", "spectral_pca": "dr_norm"}
+GAMMA = {"ours": 1.0, "ours_g04": 0.4, "ours_hv": 1.0, "spectral_pca": 1.0, "ours_e": 1.0, "ours_e_g04": 0.4}
+HIGH_REP = {"ours": "dr_norm", "ours_g04": "dr_norm", "ours_hv": "dr_norm_vertex", "spectral_pca": "euclidean_std",
+            "ours_e": "euclidean_std", "ours_e_g04": "euclidean_std"}
 APP_LABELS = {"ours": "ours γ=1", "ours_g04": "ours γ=0.4", "ours_hv": "ours γ=1, high per vertex",
-              "spectral_pca": "spectral PCA"}
+              "spectral_pca": "spectral PCA", "ours_e": "default γ=1", "ours_e_g04": "default γ=0.4"}
 #: variants trained with their own preset whatever --preset says (the closed-form linear reference)
 FIXED_PRESET = {"spectral_pca": "pca"}
 SPLITS = ("train", "val", "test")
@@ -280,6 +286,9 @@ def _applications(cfg: EvalConfig, results: dict) -> dict:
             if len(names) < 2:  # a tiny set: pair the test mesh with the validation meshes
                 names = names + split_names(prep, "val")
             out["band_swap"] = {label: band_swap_scores(m, cfg.dataset, names) for label, m in models.items()}
+            from .figures import swap_figures
+
+            out["figures"] += swap_figures(models, cfg.dataset, names, figs)
             _say(f"band swaps on {len(names)} test pairs: " + "; ".join(
                 f"{lab} swap L1 {r['swap']['l1_x1e3']:.3f}e-3, leak high->low {r['leak_high_to_low']:.3f}"
                 for lab, r in out["band_swap"].items()))

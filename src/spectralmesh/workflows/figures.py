@@ -4,7 +4,8 @@
 * :func:`edit_figures`: one band's code resampled, the other kept (Figure 10), with heat maps of
   the change on one colour scale per band;
 * :func:`disentanglement_rows`: the energy share of an edit's change in the other band;
-* :func:`diversity_rows`: how far samples lie from the mean head, against the data.
+* :func:`diversity_rows`: how far samples lie from the mean head, against the data;
+* :func:`swap_figures`: band swaps against the generator's truth (A, B, T, S, |S - R_A|, |T - A|).
 """
 from __future__ import annotations
 
@@ -35,6 +36,39 @@ def interpolation_figures(models: dict[str, object], A: np.ndarray, B: np.ndarra
                 col_labels=[f"delta={d:.2f}" for d in np.linspace(0, 1, steps)], row_labels=["eq. 11"],
                 title="vertex-space interpolation", path=p)
     out.append((p, "Eq. 11: linear interpolation in vertex space gives only one path."))
+    return out
+
+
+def swap_figures(models: dict[str, object], dataset, names: list[str], figs: Path, n_rows: int = 2,
+                 tile=(260, 300), zoom: bool = False) -> list[tuple[Path, str]]:
+    """Per model one figure of band swaps of test pairs (eval/swap.py's pairs), the ``n_rows``
+    pairs whose true detail change |T - A| is largest: A, B, the truth T, the transfer S, and
+    |S - R_A| beside |T - A| on one colour scale."""
+    from ..apps.transfer import transfer
+    from ..eval.swap import swap_pairs, swap_truth
+    from ..render import Framing
+    from ..render.figures import figure_swap_rows
+
+    pairs = swap_pairs(names)
+    A, B, T = swap_truth(dataset, pairs)
+    out = []
+    for label, m in models.items():
+        fr = m.frame
+        Aa, Ba, Ta = fr.align(A)[0], fr.align(B)[0], fr.align(T)[0]
+        pick = np.argsort(-np.linalg.norm((Ta - Aa).reshape(len(Aa), -1), axis=1))[:n_rows]
+        S = transfer(m, Aa[pick], Ba[pick])
+        R = m.reconstruct(Aa[pick])
+        X = Aa[pick[0]]
+        if zoom:  # the upper front of the head (forehead, eyes): where the wrinkles show at this size
+            up, front = X[:, 1] > np.quantile(X[:, 1], 0.62), X[:, 2] > np.quantile(X[:, 2], 0.45)
+            X = X[up & front]
+        framing = Framing.from_meshes(X, view="front", aspect=tile[0] / tile[1])
+        p = figs / f"swap_{_slug(label)}.png"
+        figure_swap_rows(Aa[pick], Ba[pick], Ta[pick], S, R, m.faces, framing=framing, size=tile, path=p,
+                         row_labels=[f"{pairs[i][0][-3:]}+{pairs[i][1][-3:]}" for i in pick],
+                         title=f"{label}: A's low code with B's high code")
+        out.append((p, f"{label}: detail transfer. The last two columns share one colour scale: what the swap "
+                       "moved (|S - R_A|) beside what it should move (|T - A|)."))
     return out
 
 

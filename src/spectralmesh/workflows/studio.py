@@ -173,9 +173,16 @@ class Studio:
                                               visible=False, cast_shadow=False, receive_shadow=False)
 
         g = "n/a" if st.gamma is None else f"{float(st.gamma):g}"
-        cond = ("gamma = 0: each band's decoder ignores the other band's code, so a band's edit stays in its band"
-                if st.gamma == 0 else "each decoder also sees the other band's code scaled by gamma, so an edit of "
-                "one band also moves the other towards plausible faces")
+        seen = {b: st.model.sees(b) for b in st.bands}
+        if st.gamma == 0 or not any(seen.values()):
+            cond = "gamma = 0: each band's decoder ignores the other band's code, so a band's edit stays in its band"
+        elif all(len(v) == len(st.bands) - 1 for v in seen.values()):
+            cond = ("each decoder also sees the other band's code scaled by gamma, so an edit of one band also "
+                    "moves the other towards plausible faces")
+        else:
+            cond = "; ".join(f"the {b} decoder sees {', '.join(v)}" if v else f"the {b} decoder sees only its own code"
+                             for b, v in seen.items()) + (": an edit of a band never moves the bands below it, an edit "
+                                                          "of a lower band also moves the finer ones (gamma)")
         name = getattr(st.model, "path", None)
         gui.add_markdown(f"**Model** `{html.escape(str(name.name if name is not None else 'model'))}` · "
                          f"bands {', '.join(st.bands)} · **γ = {g}** (section 5: {cond})")
