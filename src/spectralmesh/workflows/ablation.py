@@ -33,7 +33,7 @@ from ..errors import SpectralMeshError
 _OLD = {"linear_path": False, "conditioning": "all"}
 _ALL = {"conditioning": "all"}
 CONFIGS: dict[str, tuple[str, str, str, dict]] = {
-    "base": ("quick before issue 20 (bf16, DR per channel, gamma 1, 240 steps)", "dr_norm", "quick", {**_OLD}),
+    "base": ("quick before issue 20 (high band DR per channel, no linear path, two-way conditioning)", "dr_norm", "quick", {**_OLD}),
     "base_g04": ("gamma 0.4", "dr_norm", "quick", {**_OLD, "gamma": 0.4}),
     "base_g0": ("gamma 0", "dr_norm", "quick", {**_OLD, "gamma": 0.0}),
     "fp32": ("fp32 instead of bf16", "dr_norm", "quick", {**_OLD, "precision": "fp32"}),
