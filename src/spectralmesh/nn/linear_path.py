@@ -56,7 +56,7 @@ class LinearBandPath(nn.Module):
         self.gate = nn.Parameter(torch.zeros(()))
         self.logvar = nn.Parameter(torch.full(self.code_shape, INIT_LOGVAR))
         with torch.no_grad():  # before pca_start: a path that does nothing
-            for p in (self.enc.weight, self.enc.bias, self.dec.weight, self.dec.bias):
+            for p in self.maps():
                 p.zero_()
 
     def encode(self, x: torch.Tensor, mu_graph: torch.Tensor, logvar_graph: torch.Tensor):
@@ -70,41 +70,44 @@ class LinearBandPath(nn.Module):
         with torch.autocast(device_type=z_own.device.type, enabled=False):
             return self.dec(z_own.float().flatten(1)).view(len(z_own), *self.shape)
 
+    def maps(self) -> list[nn.Parameter]:
+        """The linear maps (weights and biases), frozen at the PCA start unless trained (``linear_lr``)."""
+        return [self.enc.weight, self.enc.bias, self.dec.weight, self.dec.bias]
+
     def flops(self) -> int:
         return 2 * (self.enc.weight.numel() + self.dec.weight.numel())
+
+
+@torch.no_grad()
+def _gram_eigen(Y: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The leading ``min(k, n - 1)`` eigenpairs ``(L (r,), U (n, r))`` of ``Y Y^T`` for centred rows
+    ``Y`` (n, D), n << D, descending; eigenvalues below 1e-12 of the largest are dropped."""
+    n = Y.shape[0]
+    if n < 2:
+        return Y.new_zeros((0,)), Y.new_zeros((n, 0))
+    L, U = torch.linalg.eigh(Y @ Y.T)
+    L, U = L.flip(0), U.flip(1)
+    r = min(int(k), n - 1)
+    keep = L[:r] > L[0].clamp_min(0) * 1e-12
+    return L[:r][keep], U[:, :r][:, keep]
 
 
 @torch.no_grad()
 def principal_components(Y: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
     """The first ``min(k, n - 1)`` principal directions of centred rows ``Y`` (n, D), float64.
 
-    Through the n x n Gram matrix (n << D): ``Y Y^T = U L U^T``, ``V = Y^T U L^{-1/2}``.
-    Returns ``(V (D, r), sigma (r,))`` with ``sigma = sqrt(L / (n - 1))``; directions whose
-    variance is below 1e-12 of the largest are dropped.
+    Through the n x n Gram matrix: ``Y Y^T = U L U^T``, ``V = Y^T U L^{-1/2}``. Returns
+    ``(V (D, r), sigma (r,))`` with ``sigma = sqrt(L / (n - 1))``.
     """
-    n = Y.shape[0]
-    if n < 2:
-        return Y.new_zeros((Y.shape[1], 0)), Y.new_zeros((0,))
-    L, U = torch.linalg.eigh(Y @ Y.T)
-    L, U = L.flip(0), U.flip(1)
-    r = min(int(k), n - 1)
-    keep = L[:r] > L[0].clamp_min(0) * 1e-12
-    L, U = L[:r][keep], U[:, :r][:, keep]
-    V = (Y.T @ U) / L.sqrt()
-    return V, (L / (n - 1)).sqrt()
+    L, U = _gram_eigen(Y, k)
+    return (Y.T @ U) / L.sqrt(), (L / max(Y.shape[0] - 1, 1)).sqrt()
 
 
 @torch.no_grad()
 def whitened_scores(E: torch.Tensor, k: int) -> torch.Tensor:
     """Whitened principal coefficients (n, r) of centred rows E (n, D'): unit variance, uncorrelated."""
-    n = E.shape[0]
-    if n < 2:
-        return E.new_zeros((n, 0))
-    L, U = torch.linalg.eigh(E @ E.T)
-    L, U = L.flip(0), U.flip(1)
-    r = min(int(k), n - 1)
-    keep = L[:r] > L[0].clamp_min(0) * 1e-12
-    return U[:, :r][:, keep] * math.sqrt(n - 1)
+    _, U = _gram_eigen(E, k)
+    return U * math.sqrt(max(E.shape[0] - 1, 1))
 
 
 @torch.no_grad()

@@ -191,12 +191,9 @@ def make_optimizer(model: SpectralMeshVAE, preset: Preset, lr_decay: float | Non
     rose from the PCA's to 0.080, above the mean predictor's 0.051)."""
     groups = []
     for n in model.band_names:
-        maps = []
-        if model.linear is not None:
-            lp = model.linear[n]
-            maps = [lp.enc.weight, lp.enc.bias, lp.dec.weight, lp.dec.bias]
-            for p in maps:
-                p.requires_grad_(preset.linear_lr > 0)
+        maps = model.linear[n].maps() if model.linear is not None else []
+        for p in maps:
+            p.requires_grad_(preset.linear_lr > 0)
         ids = {id(p) for p in maps}
         groups.append({"params": [p for p in model.band_parameters(n) if id(p) not in ids], "name": n})
         if maps and preset.linear_lr > 0:

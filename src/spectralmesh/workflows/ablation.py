@@ -92,6 +92,7 @@ def band_l1(run: str | Path, prepared: str | Path, batch: int = 32) -> dict:
 
     from ..train.artefact import load_model
     from ..train.data import read_prepared
+    from ..train.loop import band_losses
 
     net = load_model(run).module.eval()
     d = read_prepared(prepared)
@@ -104,9 +105,9 @@ def band_l1(run: str | Path, prepared: str | Path, batch: int = 32) -> dict:
         for i in range(0, n, batch):
             f = {b: t[i:i + batch].float() for b, t in d.features[split].items()}
             with torch.no_grad():
-                y = net(f, sample=False)["out"]
+                losses = band_losses(net(f, sample=False), f, d.scale, 0.0)  # eq. 7's L1, as in training
             for b in f:
-                err[b] += float((d.scale[b] * (y[b].float() - f[b])).abs().mean()) * len(f[b])
+                err[b] += float(losses[b]["l1"]) * len(f[b])
                 base[b] += float((d.scale[b] * (mean[b] - f[b])).abs().mean()) * len(f[b])
         out[split] = {b: {"model": err[b] / n, "mean_predictor": base[b] / n} for b in mean}
     return out
@@ -218,6 +219,7 @@ def dr_linear_diagnostic(data: str | Path, work: str | Path, results: str | Path
     from ..io.files import write_json
     from ..prepared import load_aligned, split_names
     from ..train.data import read_prepared
+    from ..nn.linear_path import principal_components
     from ..train.loop import band_displacements
 
     work = Path(work)
@@ -229,8 +231,7 @@ def dr_linear_diagnostic(data: str | Path, work: str | Path, results: str | Path
     E = band_displacements(prep, "train")["high"].reshape(-1, pipe.n_vertices * 3)
     n = len(E)
     mu = E.mean(0)
-    _, S, Vt = torch.linalg.svd(E - mu, full_matrices=False)
-    V, sig = Vt[:32].T, S[:32] / np.sqrt(n - 1)
+    V, sig = principal_components(E - mu, m.code_size("high"))
 
     def ecodes(X):  # whitened Euclidean principal coefficients of the meshes' high band
         h = torch.from_numpy(pipe.split(X)["high"] - pipe.mean).reshape(len(X), -1)
