@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test setup bench clean
+.PHONY: demo test setup bench bench-quick clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -23,6 +23,10 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/spectralmesh bench all --json runs/bench/all.json
+
+# every benchmark at its smallest settings (a minute or two on 2 cores): checks that each one runs
+bench-quick: $(STAMP)
+	$(BIN)/spectralmesh bench all --quick --json runs/bench/quick.json
 
 clean:
 	rm -rf runs .pytest_cache

@@ -14,11 +14,11 @@ def test_help_lists_commands():
 
 def test_check_summary(tmp_path, ict_head, capsys):
     V, F = ict_head
-    for i in range(2):
-        write_mesh(tmp_path / f"m{i}.ply", V + i, F)
+    for i in range(4):  # a data set prepare accepts: 3+ meshes, not all one shape (issue 21)
+        write_mesh(tmp_path / f"m{i}.ply", V * (1 + 0.05 * i) + i, F)
     assert main(["data", "check", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert "meshes    2" in out and "11248" in out and "22288" in out
+    assert "meshes    4" in out and "11248" in out and "22288" in out and "train 2, val 1, test 1" in out
 
 
 def test_bad_input_exit_2_one_line(tmp_path, ict_head):

@@ -35,15 +35,33 @@ def test_truth_of_a_self_swap_is_the_mesh(multi):
 
 def test_band_swap_scores(multi):
     from spectralmesh.apps.model import MeshModel
-    from spectralmesh.eval.swap import band_swap_scores
+    from spectralmesh.eval.swap import band_swap_scores, swap_pairs
     from spectralmesh.prepared import split_names
 
     names = split_names(multi["prep"], "train")[:3]
     s0 = band_swap_scores(MeshModel.load(multi["runs"][0.0]), multi["data"], names)
     s1 = band_swap_scores(MeshModel.load(multi["runs"][1.0]), multi["data"], names)
     assert s0["n"] == 3 and s0["leak_high_to_low"] < 1e-6 and s0["leak_low_to_high"] < 1e-6
+    assert s1["leak_high_to_low"] > 1e-4  # gamma = 1: the high code reaches the low band's decoder
     for s in (s0, s1):
+        assert s["pairs"] == [[a, b] for a, b in swap_pairs(names)]
         assert s["swap"]["l1_x1e3"] > 0 and s["reconstruct_truth"]["l1_x1e3"] > 0
+
+
+def test_a_self_swap_scores_as_the_reconstruction(multi):
+    """A mesh swapped with itself: the swap is the reconstruction, the truth is the mesh, no detail
+    moves (tau undefined) and neither swap moves anything (leaks 0)."""
+    from spectralmesh.apps.model import MeshModel
+    from spectralmesh.eval.swap import band_swap_scores
+    from spectralmesh.prepared import split_names
+
+    name = split_names(multi["prep"], "train")[1]
+    s = band_swap_scores(MeshModel.load(multi["runs"][1.0]), multi["data"], [name, name])
+    assert s["pairs"] == [[name, name]] * 2
+    for key in ("l1_x1e3", "dame_x1e2", "dihedral_x1e2"):
+        assert s["swap"][key] == s["reconstruct_A"][key] == s["reconstruct_truth"][key] > 0
+    assert s["detail_transferred"] is None and s["detail_transferred_per_pair"] == [None, None]
+    assert s["leak_high_to_low"] == 0.0 and s["leak_low_to_high"] == 0.0
 
 
 def test_detail_transferred_on_hand_cases():
@@ -66,13 +84,23 @@ def test_detail_transferred_on_hand_cases():
 
 
 def test_detail_transferred_in_the_scores(multi):
+    """The reported tau is <S - R_A, T - A> / ||T - A||^2 of each pair (i, i+1), in the model frame."""
     from spectralmesh.apps.model import MeshModel
-    from spectralmesh.eval.swap import band_swap_scores
+    from spectralmesh.apps.transfer import transfer
+    from spectralmesh.eval.swap import band_swap_scores, swap_truth
     from spectralmesh.prepared import split_names
 
+    model = MeshModel.load(multi["runs"][1.0])
     names = split_names(multi["prep"], "train")[:3]
-    s = band_swap_scores(MeshModel.load(multi["runs"][1.0]), multi["data"], names)
-    assert np.isfinite(s["detail_transferred"])
+    s = band_swap_scores(model, multi["data"], names)
+    pairs = [(names[0], names[1]), (names[1], names[2]), (names[2], names[0])]
+    A, B, T = (model.frame.align(X)[0] for X in swap_truth(multi["data"], pairs))
+    moved = (transfer(model, A, B) - model.reconstruct(A)).reshape(3, -1)
+    true = (T - A).reshape(3, -1)
+    tau = (moved * true).sum(1) / (true * true).sum(1)
+    assert np.allclose(s["detail_transferred_per_pair"], tau, rtol=1e-9, atol=1e-12)
+    assert s["detail_transferred"] == pytest.approx(tau.mean(), rel=1e-9)
+    assert np.all(np.abs(tau) < 5)  # an untrained network: not the truth, but on the scale of the change
 
 
 class _Oracle:
@@ -126,10 +154,26 @@ def test_tau_positive_and_negative_controls_through_band_swap_scores(multi):
     assert good["swap"]["l1_x1e3"] < 1e-9  # the swap is the truth
     blind = band_swap_scores(_Oracle(model, multi["data"], use_high=False), multi["data"], names)
     assert abs(blind["detail_transferred"]) < 1e-12
-    assert blind["leak_low_to_high"] == 0.0 or blind["leak_low_to_high"] > 0  # defined, no division by zero
-    # leaks are ratios of means with the median and spread beside them
+    # the blind model's high swap moves nothing: no leak from it, and the reverse ratio, whose
+    # denominator (the high band's change under the high swap) is 0, is reported as 0, not inf/NaN
+    assert blind["leak_high_to_low"] == 0.0 and blind["leak_low_to_high"] == 0.0
+    assert blind["leak_low_to_high_p10_p90"] == [0.0, 0.0]
+    # the oracle's leaks, by hand: its high swap is the truth T (A's shape, B's detail), its low swap
+    # is B's shape with A's detail, its reconstruction is A; ratios of the mean band norms
+    from spectralmesh.eval.swap import swap_pairs, swap_truth
+
+    pairs = swap_pairs(names)
+    A, _, T = swap_truth(multi["data"], pairs)
+    _, _, L = swap_truth(multi["data"], [(b, a) for a, b in pairs])  # B's shape, A's detail
+    A, T, L = (model.frame.align(X)[0] for X in (A, T, L))
+    eH, eL = model.pipeline.band_energy(T - A), model.pipeline.band_energy(L - A)
+    hl = np.sqrt(eH["low"]).mean() / np.sqrt(eL["low"]).mean()
+    lh = np.sqrt(eL["high"]).mean() / np.sqrt(eH["high"]).mean()
+    assert good["leak_high_to_low"] == pytest.approx(hl, rel=1e-9) and 0 < hl < 1
+    assert good["leak_low_to_high"] == pytest.approx(lh, rel=1e-9) and lh > 0
     for key in ("leak_high_to_low", "leak_low_to_high"):
-        assert np.isfinite(good[key]) and len(good[key + "_p10_p90"]) == 2
+        lo, hi = good[key + "_p10_p90"]
+        assert lo <= good[key + "_median"] <= hi
 
 
 def test_leak_is_a_ratio_of_means():

@@ -1,7 +1,6 @@
 """A small good ICT set, its prepared directory and a tiny model: every bad-input case starts from them."""
 from __future__ import annotations
 
-import hashlib
 import os
 import shutil
 from pathlib import Path
@@ -27,7 +26,7 @@ def good(tmp_path_factory, ict_root):
 
 
 class World:
-    """A scratch folder with copies of the good set; snapshots tell what a command changed."""
+    """A scratch folder with copies of the good set (robustness_kit snapshots it and the good set)."""
 
     def __init__(self, root: Path, good: dict):
         self.root = root
@@ -38,20 +37,19 @@ class World:
         shutil.copytree(self.good[what], dst)
         return dst
 
-    def snapshot(self, exclude: Path | None = None) -> dict[str, str]:
-        """relative path -> sha256 of every file under the world (except ``exclude``)."""
-        out = {}
-        for dirpath, _, files in os.walk(self.root):
-            for f in files:
-                p = Path(dirpath) / f
-                if exclude is not None and (p == exclude or exclude in p.parents):
-                    continue
-                out[str(p.relative_to(self.root))] = hashlib.sha256(p.read_bytes()).hexdigest()
-        return out
-
 
 @pytest.fixture
 def world(tmp_path, good, monkeypatch):
     monkeypatch.setenv("SPECTRALMESH_CACHE", str(tmp_path / "cache"))
     monkeypatch.chdir(tmp_path)
     return World(tmp_path, good)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _robustness_doc():
+    """With SPECTRALMESH_WRITE_DOCS=1, rewrite docs/robustness.md from the cases run (all must run)."""
+    yield
+    if os.environ.get("SPECTRALMESH_WRITE_DOCS") == "1":
+        from robustness_kit import write_doc
+
+        write_doc()

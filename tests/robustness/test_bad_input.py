@@ -9,9 +9,7 @@ from __future__ import annotations
 import json
 import pickle
 import shutil
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import pytest
@@ -19,23 +17,8 @@ import pytest
 from spectralmesh.cli import main
 from spectralmesh.io import read_mesh, write_mesh
 
-
-@dataclass
-class Case:
-    argv: list[str]
-    rc: int = 2
-    says: tuple[str, ...] = ()  # substrings of the one error line (file or option and problem)
-    out: Path | None = None  # the command's --out (may change); everything else must not
-    check: Callable[[], None] | None = None  # extra assertions on success
-    warns: tuple[str, ...] = ()  # substrings expected on stderr for rc 0
-
-
-CASES: dict[str, Callable] = {}
-
-
-def case(fn):
-    CASES[fn.__name__] = fn
-    return fn
+from robustness_kit import CASES, MODULE_OF, Case, case, run_case
+from robustness_kit import run as _run
 
 
 def _mesh(w, i=0) -> Path:
@@ -573,9 +556,24 @@ def test_sample_bad_values(world, args, says):
 # ----------------------------------------------------------------------------- spectrum, --debug
 
 @case
-def spectrum_directory_as_mesh(w):
-    return Case(["spectrum", str(w.good["data"]), "--k", "10", "--out", str(w.root / "s")],
-                says=(str(w.good["data"]), "is a directory"), out=w.root / "s")
+def spectrum_of_a_data_folder_below_the_share(w):
+    """A data folder is read as prepare sees it; 99 % of the energy is not reached below k = 10: the curve
+    is written all the same, its knee marked, and the note says why."""
+    s = w.root / "s"
+
+    def check():
+        doc = json.loads((s / "summary.json").read_text())
+        assert (s / "energy.png").is_file() and doc["k_energy"] is None and "not reached" in doc["chosen_by"]
+        assert 1 <= doc["k_chosen"] <= 10
+
+    return Case(["spectrum", str(w.good["data"]), "--k", "10", "--out", str(s)], rc=0, out=s, check=check,
+                warns=("holds only", "raise --k"))
+
+
+@case
+def spectrum_of_a_folder_with_more_meshes(w):
+    return Case(["spectrum", str(w.good["data"]), str(_mesh(w, 0)), "--k", "10", "--out", str(w.root / "s")],
+                says=(str(w.good["data"]), "a folder is given alone"), out=w.root / "s")
 
 
 @case
@@ -588,39 +586,19 @@ def debug_after_the_subcommand(w):
     return Case(["data", "check", str(w.good["data"]), "--debug"], rc=0)
 
 
-# ----------------------------------------------------------------------------- the runner
+# ----------------------------------------------------------------------------- every named case
 
-def _run(w, c: Case, exclude_extra: Path | None = None) -> None:
-    import io
-    from contextlib import redirect_stderr, redirect_stdout
-
-    before = w.snapshot(exclude=c.out)
-    if exclude_extra is not None:
-        before = {k: v for k, v in before.items() if not (w.root / k).is_relative_to(exclude_extra)}
-    err, out = io.StringIO(), io.StringIO()
-    with redirect_stderr(err), redirect_stdout(out):
-        rc = main(list(c.argv))
-    e = err.getvalue()
-    assert "Traceback" not in e
-    assert rc == c.rc, f"exit {rc}, expected {c.rc}: {e.strip() or out.getvalue().strip()}"
-    after = w.snapshot(exclude=c.out)
-    if exclude_extra is not None:
-        after = {k: v for k, v in after.items() if not (w.root / k).is_relative_to(exclude_extra)}
-    changed = sorted(k for k in set(before) | set(after) if before.get(k) != after.get(k)
-                     and not k.startswith("cache/"))
-    assert not changed, f"files outside --out changed: {changed[:5]}"
-    if rc == 2:
-        lines = [ln for ln in e.strip().splitlines() if ln.startswith("spectralmesh: error:")]
-        assert len(lines) == 1 and len(e.strip().splitlines()) == 1, e
-        for s in c.says:
-            assert s in lines[0], f"{s!r} not in: {lines[0]}"
-    else:
-        for s in c.warns:
-            assert s in e + out.getvalue(), f"{s!r} not reported: {e}"
-        if c.check is not None:
-            c.check()
-
-
-@pytest.mark.parametrize("name", sorted(CASES))
+@pytest.mark.parametrize("name", sorted(n for n in CASES if MODULE_OF[n] == __name__))
 def test_case(world, name):
-    _run(world, CASES[name](world))
+    run_case(world, name)
+
+
+def test_doc_rows_are_the_cases():
+    """docs/robustness.md lists every named case of every robustness module, and nothing else."""
+    import importlib
+
+    from robustness_kit import doc_rows
+
+    for f in sorted(Path(__file__).parent.glob("test_*.py")):
+        importlib.import_module(f.stem)
+    assert sorted(doc_rows()) == sorted(CASES)

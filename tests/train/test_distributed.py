@@ -1,4 +1,4 @@
-"""Data-parallel training (issue 15): 2 processes (gloo) give one process's weights; resume under DDP."""
+"""Data-parallel training (issue 15): 2 processes (gloo) give one process's losses and weights; resume under DDP."""
 from __future__ import annotations
 
 import json
@@ -8,7 +8,6 @@ import sys
 import time
 
 import pytest
-import torch
 
 from spectralmesh.train import train
 
@@ -28,35 +27,58 @@ def _torchrun(*args, nproc=2, wait=True):
     return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
 
 
-def _close(a, b):
-    """Equal to float tolerance. Adam divides each gradient by its running RMS, so the few weights
-    whose gradient is ~0 (where the all-reduce's other summation order flips a sign) may move by
-    up to ~lr differently; every other weight agrees to 1e-5."""
+#: loss history: relative agreement of every train_*/val_* figure of every epoch (fp32)
+LOSS_RTOL = 1e-5
+#: weights: a difference above this is a weight that moved differently (lr 1e-3: a whole Adam step)
+WEIGHT_TOL = 1e-3
+#: ... and the share of such weights allowed (~0: float noise flips at most a handful)
+WEIGHT_SHARE = 1e-5
+
+
+def _losses(history: list[dict]) -> list[dict]:
+    return [{k: v for k, v in row.items() if k.startswith(("train_", "val_"))} for row in history]
+
+
+def _same_losses(one: list[dict], two: list[dict]) -> None:
+    """Every epoch's train/val losses agree to LOSS_RTOL (relative)."""
+    a, b = _losses(one), _losses(two)
+    assert len(a) == len(b) > 0 and all(r for r in a)
+    for epoch, (ra, rb) in enumerate(zip(a, b), 1):
+        assert ra.keys() == rb.keys(), epoch
+        for k in ra:
+            assert abs(ra[k] - rb[k]) <= LOSS_RTOL * abs(ra[k]), (epoch, k, ra[k], rb[k])
+
+
+def _far_share(a: dict, b: dict) -> float:
+    """Share of the weights that differ by more than WEIGHT_TOL."""
     assert a.keys() == b.keys()
-    n_far = n = 0
-    for k in a:
-        d = (a[k] - b[k]).abs()
-        assert float(d.max()) <= 5e-3, k  # a few steps of the lr (1e-3) at most
-        n_far += int((d > 1e-5 * (1 + a[k].abs())).sum())
-        n += d.numel()
-    assert n_far <= 1e-3 * n, f"{n_far} of {n} weights differ by more than 1e-5"
+    far = sum(int(((a[k] - b[k]).abs() > WEIGHT_TOL).sum()) for k in a)
+    return far / sum(a[k].numel() for k in a)
+
+
+def _same_weights(a: dict, b: dict) -> None:
+    share = _far_share(a, b)
+    assert share <= WEIGHT_SHARE, f"{share:.2e} of the weights differ by more than {WEIGHT_TOL}"
+
+
+def _history(run) -> list[dict]:
+    return json.loads((run / "checkpoint.json").read_text())["history"]
 
 
 @pytest.mark.parametrize("batch", [4, 3])  # 3: batches of 3, 3, 2 split unevenly over the ranks
 def test_two_processes_equal_one(prepared8, tmp_path, hierarchy_cache, batch, monkeypatch):
+    """2 processes (gloo) give one process's run: the same loss history (fp32, relative 1e-5) and
+    the same weights (no more than ~0 of them apart by more than 1e-3)."""
     monkeypatch.setenv("SPECTRALMESH_CACHE", str(hierarchy_cache))
     kw = dict(preset="tiny", epochs=3, seed=5, gamma=0.5, batch_size=batch, lr=1e-3, device="cpu", progress=False,
-              cache_dir=hierarchy_cache, threads=1)
+              cache_dir=hierarchy_cache, threads=1, precision="fp32")
     one = train(prepared8, tmp_path / "one", **kw)
     r = _torchrun(str(prepared8), "--preset", "tiny", "--epochs", "3", "--seed", "5", "--gamma", "0.5", "--lr", "1e-3",
-                  "--batch-size", str(batch), "--out", str(tmp_path / "two"))
+                  "--batch-size", str(batch), "--precision", "fp32", "--out", str(tmp_path / "two"))
     assert r.returncode == 0, r.stderr[-2000:]
-    assert "2 processes (gloo)" in r.stderr
-    _close(_weights(tmp_path / "one"), _weights(tmp_path / "two"))
-    two = json.loads((tmp_path / "two" / "checkpoint.json").read_text())["history"]
-    for a, b in zip(one.history, two):
-        for k in ("train_l1_high", "train_l1_low", "val_l1_high", "val_l1_low"):
-            assert abs(a[k] - b[k]) <= 1e-4 * abs(a[k]) + 1e-7, k
+    assert "2 processes (gloo)" in r.stderr and ", fp32," in r.stderr
+    _same_losses(one.history, _history(tmp_path / "two"))
+    _same_weights(_weights(tmp_path / "one"), _weights(tmp_path / "two"))
 
 
 def test_kill_under_ddp_then_resume_under_ddp(prepared8, tmp_path, hierarchy_cache, monkeypatch):
@@ -79,7 +101,8 @@ def test_kill_under_ddp_then_resume_under_ddp(prepared8, tmp_path, hierarchy_cac
     r = _torchrun("--resume", "--out", str(run), "--epochs", "6")
     assert r.returncode == 0, r.stderr[-2000:]
     assert json.loads((run / "checkpoint.json").read_text())["epoch"] == 6
-    _close(_weights(tmp_path / "full"), _weights(run))
+    _same_losses(_history(tmp_path / "full"), _history(run))
+    _same_weights(_weights(tmp_path / "full"), _weights(run))
 
 
 def test_nproc_launches_torchrun(prepared8, tmp_path, hierarchy_cache, monkeypatch):

@@ -1,9 +1,8 @@
-"""The detail ablation (issue 20): its configurations are valid, and the docs hold exactly the
-tables that its ``table`` command writes from the committed results."""
-import re
+"""The detail ablation (issue 20): its configurations are valid, its tables read the results, and
+``write-docs`` rewrites the docs' blocks of those results (tests/workflows/test_doc_tables.py checks
+that the docs hold exactly what is written)."""
 from pathlib import Path
 
-import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "docs" / "evaluation" / "ablation"
@@ -20,25 +19,6 @@ def test_every_configuration_is_a_valid_preset():
         assert p.linear_path == (not name.startswith("base") and name not in ("fp32", "hv", "steps960"))
 
 
-def _blocks(text: str) -> dict[str, str]:
-    from spectralmesh.workflows.ablation import BLOCK
-
-    return {m.group(2): m.group(3) for m in BLOCK.finditer(text)}
-
-
-@pytest.mark.parametrize("doc", ["docs/evaluation.md", "README.md"])
-def test_docs_tables_are_what_the_command_writes(doc):
-    from spectralmesh.workflows.ablation import _block
-
-    blocks = _blocks((ROOT / doc).read_text())
-    if doc == "docs/evaluation.md":
-        assert blocks, "docs/evaluation.md has no generated ablation table"
-    for names, body in blocks.items():
-        want = _block(RESULTS, names)
-        assert body == want, (f"{doc}: table {names} differs from what `python -m spectralmesh.workflows.ablation "
-                              "write-docs docs/evaluation/ablation docs/evaluation.md README.md` writes")
-
-
 def test_table_reads_results(tmp_path):
     import json
 
@@ -51,12 +31,33 @@ def test_table_reads_results(tmp_path):
     assert "| `zz` | x | 1.235 | 2.000 | 0.500 | 0.0010 | 0.200 | 12 |" in t
 
 
-def test_a_hand_edited_table_is_caught_and_rewritten(tmp_path):
-    from spectralmesh.workflows.ablation import table, write_docs
+def test_write_docs_rewrites_only_the_blocks_of_its_results(tmp_path, monkeypatch):
+    """`ablation write-docs RESULTS FILES` rewrites the generated blocks whose source is RESULTS (the
+    general writer, spectralmesh.workflows.doc_tables, rewrites every kind) and leaves the others."""
+    from spectralmesh.workflows.ablation import main, table
 
-    good = table(RESULTS)
+    good = table(RESULTS, ["base", "pca_eh"])
+    stale_other = "<!-- table docs/evaluation/ict150 metrics cols=test.l1 -->\nstale\n<!-- /table -->\n"
     md = tmp_path / "x.md"
-    md.write_text("intro\n<!-- ablation-table all -->\n" + good.replace("|", "| ", 3) + "<!-- /ablation-table -->\n")
-    assert _blocks(md.read_text())["all"] != good
-    assert write_docs(RESULTS, [md]) == [md]
-    assert _blocks(md.read_text())["all"] == good and md.read_text().startswith("intro\n")
+    md.write_text("intro\n<!-- table docs/evaluation/ablation ablation names=base,pca_eh -->\n"
+                  + good.replace("|", "| ", 3) + "<!-- /table -->\n" + stale_other)
+    monkeypatch.chdir(ROOT)  # the blocks' sources are relative to the repository root
+    assert main(["write-docs", "docs/evaluation/ablation", str(md)]) == 0
+    text = md.read_text()
+    assert text.startswith("intro\n<!-- table docs/evaluation/ablation ablation names=base,pca_eh -->\nWritten by ")
+    assert good in text and text.endswith(stale_other)
+    from spectralmesh.workflows.ablation import write_docs
+
+    assert write_docs(RESULTS, [md], root=ROOT) == []
+
+
+def test_write_docs_reports_a_bad_block_in_one_line(tmp_path, monkeypatch, capsys):
+    from spectralmesh.workflows.ablation import main
+
+    md = tmp_path / "x.md"
+    md.write_text("<!-- table docs/evaluation/ablation ablation names=base,nope -->\n<!-- /table -->\n")
+    monkeypatch.chdir(ROOT)
+    assert main(["write-docs", "docs/evaluation/ablation", str(md)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("spectralmesh: error: ") and "no nope.json" in err[0]
+    assert md.read_text().endswith("-->\n<!-- /table -->\n")

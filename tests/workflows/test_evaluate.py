@@ -9,7 +9,7 @@ def test_evaluate_tiny_on_12_heads(tmp_path, ict_root):
     from spectralmesh.data.ict_dataset import build_ict_dataset
 
     data = build_ict_dataset(tmp_path / "data", n=12, seed=2, n_modes=40, src=ict_root, progress=False)
-    cfg = EvalConfig(dataset=data, out=tmp_path / "eval", preset="tiny", epochs=2, k=50, device="cpu", progress=False)
+    cfg = EvalConfig(dataset=data, out=tmp_path / "eval", preset="tiny", epochs=1, k=50, device="cpu", progress=False)
     summary = evaluate(cfg)
     doc = json.loads((tmp_path / "eval" / "results.json").read_text())
     assert doc == json.loads(json.dumps(summary))

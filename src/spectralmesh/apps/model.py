@@ -12,7 +12,10 @@ New meshes in their own units and pose are brought into the model's frame with :
 and back with :meth:`unalign`: the same :class:`~spectralmesh.geometry.alignment.Frame` that
 ``prepare`` used for the validation and test meshes (paper 4.1), so a test mesh reconstructed
 here scores exactly as in ``evaluate``. ``mode="auto"`` (default) aligns a mesh of another size
-(other units) by a similarity transform and maps results back to its own units.
+(other units) by a similarity transform and maps results back to its own units; what no
+alignment can fix (a mirror image, a stray vertex) is refused first (:meth:`MeshModel.check_inputs`).
+:meth:`MeshModel.load` refuses a config.json whose bands are not the prepared pipeline's (in its
+order); ``load_model`` refuses weights that do not fit the config, naming the first tensor.
 """
 from __future__ import annotations
 
@@ -25,7 +28,44 @@ from ..errors import SpectralMeshError
 from ..features import FeaturePipeline
 from ..geometry.alignment import Pose
 
-__all__ = ["MeshModel", "Pose"]
+__all__ = ["MeshModel", "Pose", "STRAY_FACTOR"]
+
+#: a mesh whose farthest vertex (over its median vertex distance from the median point) is this
+#: many times the model mean shape's ratio holds a stray vertex (:meth:`MeshModel.check_inputs`);
+#: real shapes of one registered family differ from their mean by far less (ICT heads: ~1.1x)
+STRAY_FACTOR = 10.0
+
+
+def _spread(P: np.ndarray) -> np.ndarray:
+    """Per mesh (B,): max over median distance of the vertices from the coordinate-wise median point
+    (overflow-safe for any units; robust to the outliers it is meant to reveal)."""
+    big = np.abs(P).max(axis=(1, 2))
+    Y = P / np.where(big > 0, big, 1.0)[:, None, None]
+    d = np.linalg.norm(Y - np.median(Y, axis=1, keepdims=True), axis=2)
+    med, top = np.median(d, axis=1), d.max(axis=1)
+    ratio = np.where(med > 0, top / np.where(med > 0, med, 1.0), np.inf)
+    return np.where(top > 0, ratio, 1.0)  # a collapsed mesh is left to the alignment's own error
+
+
+def _check_bands_match(path: Path, net, pipe: FeaturePipeline) -> None:
+    """The network's bands (config.json) must be the prepared pipeline's, in its order, with its
+    representations and channel counts: each decoder reads the code Z = [Z_0 | Z_1 | ...] in that
+    order (section 4.2), so swapped bands load but decode garbage."""
+    cfg, pj = path / "config.json", Path(net.prepared_dir) / "pipeline.json"
+    mine, theirs = [b.name for b in net.band_specs], pipe.band_names
+    if mine != theirs:
+        raise SpectralMeshError(f"{cfg}: model bands {mine} do not match {theirs} of the model's prepared pipeline "
+                                f"({pj}){' (the same bands in another order)' if sorted(mine) == sorted(theirs) else ''}")
+    for b in net.band_specs:
+        rep = pipe.reps.get(b.name)
+        if rep is None:
+            raise SpectralMeshError(f"{pj}: no representation for band {b.name!r}")
+        if b.representation and b.representation != rep.name:
+            raise SpectralMeshError(f"{cfg}: band {b.name!r} is {b.representation!r}, the prepared pipeline's is "
+                                    f"{rep.name!r} ({pj})")
+        if b.channels != rep.channels:
+            raise SpectralMeshError(f"{cfg}: band {b.name!r} has {b.channels} channels, its representation "
+                                    f"{rep.name!r} has {rep.channels} ({pj})")
 
 
 class MeshModel:
@@ -47,6 +87,7 @@ class MeshModel:
         path = Path(path)
         net = load_model(path, device=device)
         pipe = FeaturePipeline.load(net.prepared_dir)
+        _check_bands_match(path, net, pipe)
         return cls(net, pipe, path)
 
     # ---------------------------------------------------------------- facts
@@ -99,10 +140,45 @@ class MeshModel:
         """The model frame (:class:`~spectralmesh.geometry.alignment.Frame`)."""
         return self.pipeline.frame
 
-    def align(self, P: np.ndarray, mode: str = "auto") -> tuple[np.ndarray, Pose]:
-        """Input-unit meshes (B,N,3) -> model frame (cube units) and their poses."""
-        P = self._check_vertices(P)
+    def align(self, P: np.ndarray, mode: str = "auto", labels: list | None = None) -> tuple[np.ndarray, Pose]:
+        """Input-unit meshes (B,N,3) -> model frame (cube units) and their poses (after
+        :meth:`check_inputs`; ``labels`` name the meshes in its errors)."""
+        P = self.check_inputs(P, labels)
         return self.frame.align(P, mode=mode)
+
+    def check_inputs(self, P: np.ndarray, labels: list | None = None) -> np.ndarray:
+        """Refuse meshes the alignment cannot bring into the model frame, naming ``labels[b]``
+        (file names; default "mesh b"); returns P as (B,N,3) float64. The checks every app runs
+        on the meshes it reads:
+
+        * the vertex count, finite coordinates (:meth:`_check_vertices`);
+        * a stray vertex: the largest distance of a vertex from the mesh's median point over the
+          median distance, against the same ratio of the model's mean shape; more than
+          :data:`STRAY_FACTOR` times it is refused (one vertex at 1e30 would otherwise make the
+          whole mesh look like one in other units: a similarity alignment would shrink it away);
+        * a mirror image of the model's meshes (x -> -x): alignment is by rotations (det +1,
+          paper 4.1) and cannot undo a reflection; detected as in ``data check``
+          (:func:`spectralmesh.data.meshset.mirror_images`, against the model's mean shape).
+        Meshes in other units or another pose pass (:meth:`align` handles them).
+        """
+        from ..data.meshset import mirror_images
+
+        P = self._check_vertices(P)
+        labels = [f"mesh {b}" for b in range(len(P))] if labels is None else [str(x) for x in labels]
+        ratio, ref = _spread(P), float(_spread(self.frame.mean[None])[0])
+        bad = np.flatnonzero(ratio > STRAY_FACTOR * ref)
+        if bad.size:
+            b = int(bad[0])
+            raise SpectralMeshError(
+                f"{labels[b]}: a vertex lies {ratio[b]:.3g}x farther from the mesh's centre than its median vertex "
+                f"(the model's mean shape: {ref:.3g}x): a stray vertex, or mixed units within the mesh? Fix it or "
+                "remove it")
+        mirrored = np.flatnonzero(mirror_images(P, self.frame.mean))
+        if mirrored.size:
+            raise SpectralMeshError(
+                f"{labels[int(mirrored[0])]}: mirror image of the model's meshes (x -> -x or another reflection): the "
+                "alignment uses rotations and cannot undo a reflection; mirror it back (negate one coordinate)")
+        return P
 
     def unalign(self, A: np.ndarray, pose: Pose) -> np.ndarray:
         """Model-frame meshes back to the input units and poses of :meth:`align`."""
@@ -124,10 +200,17 @@ class MeshModel:
         z = z.detach().cpu().numpy().astype(np.float64)
         return {b: z[:, :, s].reshape(len(z), -1) for b, s in self._slices.items()}
 
+    def code_sizes(self) -> dict[str, int]:
+        """{band: length of its flat code}, in the model's band order."""
+        return {b: self.code_size(b) for b in self.bands}
+
     def _join(self, codes: dict[str, np.ndarray]) -> torch.Tensor:
         missing = [b for b in self.bands if b not in codes]
         if missing:
             raise SpectralMeshError(f"codes lack band(s) {missing}; model bands are {self.bands}")
+        unknown = [b for b in codes if b not in self.bands]
+        if unknown:
+            raise SpectralMeshError(f"codes hold band(s) {unknown} the model does not have; model bands are {self.bands}")
         B = len(next(iter(codes.values())))
         _, C = self.net.latent_shape
         z = np.zeros((B, self._n_latent, C), np.float32)

@@ -33,6 +33,10 @@ import numpy as np
 from .common import record
 
 
+#: ``--quick``: one set of 8 meshes, band figures on 4 of them with k = 30, a 300^3 gauge
+QUICK = {"sizes": "8", "measure_n": 4, "k": 30, "gauge_n": 300}
+
+
 def add_arguments(p) -> None:
     p.add_argument("--sizes", default="300,1000", help="set sizes to generate (comma separated)")
     p.add_argument("--repeats", type=int, default=1, help="timed generations per size (median)")
@@ -42,6 +46,7 @@ def add_arguments(p) -> None:
     p.add_argument("--no-energy", action="store_true", help="skip the band-energy figures")
     p.add_argument("--tmp", default=None, help="folder for the temporary sets (default: the system's)")
     p.add_argument("--figure", default=None, help="also write the with/without-detail render to this PNG")
+    p.add_argument("--gauge-n", type=int, default=1500, help="size of the float64 matmul that gauges the machine")
 
 
 def _folder_mb(path: Path) -> float:
@@ -85,7 +90,8 @@ def run(args) -> list[dict]:
 
     from .spectral import _gemm_gflops
 
-    recs: list[dict] = [record("gemm", "numpy f64 1500^3 (load gauge)", None, None, 5, gflops=round(_gemm_gflops(), 1))]
+    recs: list[dict] = [record("gemm", f"numpy f64 {args.gauge_n}^3 (load gauge)", None, None, 5,
+                               gflops=round(_gemm_gflops(args.gauge_n), 1))]
     t = time.perf_counter()
     im.shape_deltas()
     tmpl = im.detail_template()

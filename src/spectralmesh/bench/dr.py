@@ -15,6 +15,10 @@ from .common import peak_mb, record, time_it
 TARGET_S = 5.0
 
 
+#: ``--quick``: 4 heads, one timed run
+QUICK = {"n": 4, "repeats": 1}
+
+
 def add_arguments(p) -> None:
     p.add_argument("--n", type=int, default=150, help="number of meshes (default 150)")
     p.add_argument("--repeats", type=int, default=3)

@@ -33,6 +33,10 @@ CONFIGS = {
 }
 
 
+#: ``--quick``: 6 heads (4 fit the frame, 2 tested), k = 30
+QUICK = {"n": 6, "k": 30}
+
+
 def add_arguments(p) -> None:
     p.add_argument("--n", type=int, default=40, help="ICT heads (default 40: 30 fit the frame, 10 are tested)")
     p.add_argument("--k", type=int, default=500)

@@ -7,6 +7,10 @@ from pathlib import Path
 from .common import record, time_it
 
 
+#: ``--quick``: 4 heads, one timed run
+QUICK = {"n": 4, "repeats": 1}
+
+
 def add_arguments(p) -> None:
     p.add_argument("--dataset", default=None, help="folder of meshes (default: sample 150 ICT heads to a temp dir)")
     p.add_argument("--n", type=int, default=150)

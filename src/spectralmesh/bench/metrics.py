@@ -6,6 +6,10 @@ import numpy as np
 from .common import record, time_it
 
 
+#: ``--quick``: batch 2, one timed run, 64 x 64 renders
+QUICK = {"batch": 2, "repeats": 1, "size": 64}
+
+
 def add_arguments(p) -> None:
     p.add_argument("--batch", type=int, default=16, help="meshes per batched metric call")
     p.add_argument("--repeats", type=int, default=5)

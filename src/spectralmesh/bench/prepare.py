@@ -18,9 +18,14 @@ from pathlib import Path
 from .common import record
 
 
+#: ``--quick``: one set of 6 heads, k = 30, one training step, in a temporary folder
+QUICK = {"sizes": "6", "steps": 1, "k": 30, "root": None}
+
+
 def add_arguments(p) -> None:
     p.add_argument("--sizes", default="1000,3000,10000", help="comma list of data set sizes")
-    p.add_argument("--root", default="runs/bench_prepare", help="where the data sets and outputs go (kept)")
+    p.add_argument("--root", default="runs/bench_prepare",
+                   help="where the data sets and outputs go (kept; --quick: a temporary folder)")
     p.add_argument("--steps", type=int, default=20, help="training steps measured after each prepare")
     p.add_argument("--k", type=int, default=500)
 
@@ -76,19 +81,26 @@ def _dir_bytes(p: Path) -> int:
 
 
 def run(args) -> list[dict]:
+    import tempfile
+
+    if args.root is None:  # --quick: nothing kept
+        with tempfile.TemporaryDirectory() as tmp:
+            return _run(args, Path(tmp))
+    return _run(args, Path(args.root))
+
+
+def _run(args, root: Path) -> list[dict]:
     import os
 
-    root = Path(args.root)
     root.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ)
     recs = []
     for n in [int(x) for x in args.sizes.split(",") if x]:
         data = root / f"ict{n}"
-        if not (data / "manifest.json").is_file():
-            rc, sec, peak, err = run_sampled([sys.executable, "-m", "spectralmesh", "data", "ict", "--n", str(n),
-                                              "--out", str(data), "--quiet", "--overwrite"], env)
-            if rc:
-                raise RuntimeError(f"data ict --n {n} failed: {err}")
+        if not (data / "manifest.json").is_file():  # the input (not measured): `data ict --n n`
+            from ..data.ict_dataset import build_ict_dataset
+
+            build_ict_dataset(data, n=n, progress=False, overwrite=True)
         prep = root / f"prep{n}"
         rc, sec, peak, err = run_sampled([sys.executable, "-m", "spectralmesh", "prepare", str(data), "--k",
                                           str(args.k), "--out", str(prep), "--quiet", "--force", "--overwrite"], env)

@@ -22,6 +22,11 @@ import numpy as np
 from .common import peak_mb, record, time_it
 
 
+#: ``--quick``: the head only, k = 30, one timed run, no dense X, 2 meshes per batched call, a 300^3 gauge
+QUICK = {"k": 30, "meshes": "head", "repeats": 1, "no_dense": True, "batch": 2,
+         "gauge_n": 300}
+
+
 def add_arguments(p) -> None:
     p.add_argument("--k", type=int, default=500)
     p.add_argument("--meshes", default="head,full", help="ICT regions to run (head, full, face, narrow)")
@@ -30,6 +35,7 @@ def add_arguments(p) -> None:
     p.add_argument("--basis-repeats", type=int, default=1, help="timed runs of each solver")
     p.add_argument("--no-dense", action="store_true", help="skip the dense X comparison")
     p.add_argument("--batch", type=int, default=100, help="meshes per call for the batched split")
+    p.add_argument("--gauge-n", type=int, default=1500, help="size of the float64 matmul that gauges the machine")
 
 
 def _gemm_gflops(n: int = 1500, repeats: int = 5) -> float:
@@ -54,7 +60,8 @@ def run(args) -> list[dict]:
 
     recs: list[dict] = []
     k = args.k
-    recs.append(record("gemm", "numpy f64 1500^3", None, None, 5, gflops=round(_gemm_gflops(), 1)))
+    recs.append(record("gemm", f"numpy f64 {args.gauge_n}^3", None, None, 5,
+                       gflops=round(_gemm_gflops(args.gauge_n), 1)))
     for region in [r.strip() for r in args.meshes.split(",") if r.strip()]:
         V, F = load_template(region=region)
         n = len(V)

@@ -20,14 +20,28 @@ from __future__ import annotations
 import statistics
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 
+from ..errors import SpectralMeshError
 from .common import record, time_it
+
+DEFAULT_MODEL = "runs/demo/model_gamma1"
+#: ``--quick``: 3 moves, 2 timed assemblies, 1 thread (on a tiny model of its own with --make-model)
+QUICK = {"moves": 3, "repeats": 2, "thread_counts": "1"}
+#: ``bench all``: train a small model first when there is none
+ALL = {"make_model": True}
+#: the model --make-model trains: (ICT heads, k, preset, epochs), normally and with --quick
+MADE_MODEL = {False: (30, 500, "quick", 3), True: (8, 30, "tiny", 1)}
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--model", default="runs/demo/model_gamma1", help="trained model directory (default: the demo's)")
+    p.add_argument("--model", default=DEFAULT_MODEL, help="trained model directory (default: the demo's)")
+    p.add_argument("--make-model", action="store_true",
+                   help="if --model does not exist, train a small ICT head model in a temporary folder first "
+                        "(30 heads, k = 500, quick preset, 3 epochs; with --quick 8 heads, k = 30, tiny, 1 epoch); "
+                        "bench all does")
     p.add_argument("--moves", type=int, default=100, help="slider moves per measurement")
     p.add_argument("--repeats", type=int, default=30, help="timed runs of the assembly (median)")
     p.add_argument("--thread-counts", default="1,2", help="torch/BLAS thread counts to measure")
@@ -134,7 +148,41 @@ def _moves(studio, n: int) -> tuple[list[float], list[dict]]:
         page.close()
 
 
+def missing_model_message(model: str) -> str:
+    """The one line for a --model that does not exist."""
+    return (f"--model {model}: no such model directory (`make demo` trains {DEFAULT_MODEL}, --model names another "
+            "trained model, --make-model trains a small one first)")
+
+
+def make_model(root: Path, quick: bool) -> Path:
+    """A small ICT head model under ``root`` (data, prepared directory, model; see MADE_MODEL)."""
+    from ..data.ict_dataset import build_ict_dataset
+    from ..prepare import prepare
+    from ..train import train
+
+    n, k, preset, epochs = MADE_MODEL[bool(quick)]
+    data = build_ict_dataset(root / "data", n=n, seed=0, progress=False)
+    prep = prepare(data, root / "prep", k=k, progress=False, say=lambda s: None)
+    train(prep, root / "model", preset=preset, epochs=epochs, device="cpu", progress=False, log=lambda s: None)
+    return root / "model"
+
+
 def run(args) -> list[dict]:
+    import tempfile
+
+    if Path(args.model).is_dir():
+        return _run(args, args.model)
+    if not args.make_model:
+        raise SpectralMeshError(missing_model_message(args.model))
+    with tempfile.TemporaryDirectory() as tmp:
+        model = make_model(Path(tmp), getattr(args, "quick", False))
+        recs = _run(args, model)
+    for r in recs:
+        r["model"] = f"made by --make-model ({MADE_MODEL[bool(getattr(args, 'quick', False))]})"
+    return recs
+
+
+def _run(args, model_dir) -> list[dict]:
     import torch
 
     from ..apps.model import MeshModel
@@ -143,22 +191,13 @@ def run(args) -> list[dict]:
     from ..workflows.studio import Studio
     from ..workflows.studio_state import StudioState
 
-    from pathlib import Path
-
-    from ..errors import SpectralMeshError
-
-    if not Path(args.model).is_dir():
-        raise SpectralMeshError(
-            f"--model {args.model}: no model directory; make the head model first: spectralmesh data ict --n 30 "
-            "--out runs/studio_data; spectralmesh prepare runs/studio_data --k 500 --out runs/studio_prep; "
-            "spectralmesh train runs/studio_prep --preset quick --epochs 3 --out runs/studio_model")
     recs: list[dict] = []
-    model = MeshModel.load(args.model)
+    model = MeshModel.load(model_dir)
     pipe = model.pipeline
     n = model.n_vertices
     k = int(pipe.cuts[-1]) if pipe.cuts else None
     counts = [int(x) for x in str(args.thread_counts).split(",") if x.strip()]
-    base = {"model": str(args.model), "gamma": model.gamma}
+    base = {"model": str(model_dir), "gamma": model.gamma}
 
     for threads in counts:
         torch.set_num_threads(threads)

@@ -18,12 +18,17 @@ from pathlib import Path
 from .common import record
 
 
+#: ``--quick``: batch 1, fp32 only, one timed step, no warm-up, a 512^3 matmul gauge
+QUICK = {"batch": 1, "repeats": 1, "warmup": 0, "precisions": "fp32", "n_train": 8, "n_val": 1, "matmul_n": 512}
+
+
 def add_arguments(p) -> None:
     p.add_argument("--batch", type=int, default=16)
     p.add_argument("--device", default="cpu", help="cpu or cuda (CUDA: not run on a GPU by this project so far)")
     p.add_argument("--arch", default="vcconv", help="architecture plug-in (default vcconv, the paper's)")
     p.add_argument("--repeats", type=int, default=5, help="timed steps per precision (median reported)")
     p.add_argument("--warmup", type=int, default=2)
+    p.add_argument("--matmul-n", type=int, default=2048, help="size of the matmul that gauges the machine's FLOP/s")
     p.add_argument("--n-train", type=int, default=127, help="training meshes for the projection")
     p.add_argument("--n-val", type=int, default=8)
     p.add_argument("--precisions", default="fp32,bf16", help="comma list of fp32, bf16, fp16 (fp16: CUDA only)")
@@ -123,12 +128,15 @@ def run(args) -> list[dict]:
         total = sum(d["loss"] for d in band_losses(res, feats, scale, paper.kl_weight).values())
         model.zero_grad(set_to_none=True)
         total.backward()
-        return torch.cat([p.grad.reshape(-1) for p in model.parameters()]).float().cpu(), float(total)
+        return torch.cat([p.grad.reshape(-1) for p in model.parameters()]).float().cpu(), float(total.detach())
 
     opt, sched, noise = runs["fp32" if "fp32" in runs else next(iter(runs))].optimizer, None, torch.Generator()
     fwd_flops, train_flops = _train_flops(model)
-    mm32, mm16 = matmul_gflops(torch.float32), matmul_gflops(torch.bfloat16) if dev.type == "cpu" else float("nan")
     precisions = [p for p in args.precisions.split(",") if p]
+    # the bf16 gauge only when bf16 is measured: without native bf16 one 2048^3 product takes a minute
+    mm32 = matmul_gflops(torch.float32, args.matmul_n)
+    mm16 = (matmul_gflops(torch.bfloat16, args.matmul_n) if dev.type == "cpu" and "bf16" in precisions
+            else float("nan"))
     from ..train.cores import CoreShare
 
     share = CoreShare(fixed=args.threads_fixed).__enter__()  # as training does: its share of the cores
@@ -159,9 +167,10 @@ def run(args) -> list[dict]:
         ckpt_mb = sum(f.stat().st_size for f in Path(tmp).iterdir()) / 2**20
 
     model.train()
-    ref, ref_loss = grads("fp32")
-    rel_err, loss_err = {}, {}
-    for p in precisions:
+    rel_err, loss_err = {p: 0.0 for p in precisions}, {p: 0.0 for p in precisions}  # fp32 vs itself: 0
+    others = [p for p in precisions if p != "fp32"]
+    ref, ref_loss = grads("fp32") if others else (None, None)
+    for p in others:
         gp, lp = grads(p)
         rel_err[p] = float((gp - ref).norm() / ref.norm())
         loss_err[p] = abs(lp - ref_loss) / abs(ref_loss)

@@ -25,7 +25,9 @@ def _load(args):
 
 
 def _read_meshes(paths, model) -> tuple[np.ndarray, list[str]]:
-    """Vertices (B,N,3) of mesh files registered to the model, and unique names (stems)."""
+    """Vertices (B,N,3) of mesh files registered to the model, checked as every app's input
+    (:meth:`~spectralmesh.apps.model.MeshModel.check_inputs`: a stray vertex, a mirror image), and
+    unique names (stems)."""
     from ..io import read_mesh
     from ..io.files import unique_names
 
@@ -36,13 +38,16 @@ def _read_meshes(paths, model) -> tuple[np.ndarray, list[str]]:
             raise SpectralMeshError(f"{p}: {len(m.vertices)} vertices, the model expects {model.n_vertices}")
         if not np.array_equal(m.faces, model.faces):
             raise SpectralMeshError(f"{p}: face table differs from the model's template")
+        if len(m.vertices) and not np.ptp(m.vertices, axis=0).any():
+            raise SpectralMeshError(f"{p}: all vertices coincide (collapsed mesh)")
         verts.append(m.vertices)
         names.append(Path(p).stem)
+    P = model.check_inputs(np.stack(verts), list(paths))
     unique = unique_names(names)
     for p, a, b in zip(paths, names, unique):
         if a != b:
             warn(f"{p}: another input is also named {a!r}; its outputs are named {b!r}")
-    return np.stack(verts), unique
+    return P, unique
 
 
 def _align(model, P, names, mode):
@@ -71,10 +76,16 @@ def _write_all(out, names: list[str], meshes: np.ndarray, faces: np.ndarray, fmt
     return paths[len(names):]
 
 
+def _inputs(args) -> list:
+    """Every file the command reads (meshes, codes): never one of its outputs (io.files.refuse_inputs)."""
+    many = [p for k in ("meshes", "shape", "detail") for p in (getattr(args, k, None) or ())]
+    return many + [getattr(args, k, None) for k in ("a", "b", "mesh", "base", "codes")]
+
+
 def _outdir(args):
     from ..io.files import OutputDir
 
-    return OutputDir(args.out, overwrite=args.overwrite)
+    return OutputDir(args.out, overwrite=args.overwrite, inputs=_inputs(args))
 
 
 def _reconstruct(args) -> int:
@@ -111,7 +122,7 @@ def _encode(args) -> int:
     from ..io.files import output_file
 
     model = _load(args)
-    path = output_file(args.out, overwrite=args.overwrite)
+    path = output_file(args.out, overwrite=args.overwrite, inputs=_inputs(args))
     if path.suffix.lower() not in (".json", ".npz"):
         raise SpectralMeshError(f"--out {path}: codes file must end in .json or .npz")
     P, names = _read_meshes(args.meshes, model)
@@ -128,7 +139,7 @@ def _decode(args) -> int:
     from ..io.files import unique_names
 
     model = _load(args)
-    codes, names, pose = load_codes_with_pose(args.codes)
+    codes, names, pose = load_codes_with_pose(args.codes, model.code_sizes())
     n = len(next(iter(codes.values())))
     names = unique_names(names) if names else [f"decoded_{i:03d}" for i in range(n)]
     out = _outdir(args)

@@ -9,22 +9,31 @@ from .options import add_overwrite, nonneg_int, positive_int
 
 
 def _check(args) -> int:
+    """The files (:class:`~spectralmesh.data.meshset.MeshSet`), then what ``prepare`` would refuse
+    in the set (:func:`spectralmesh.prepare.check_dataset`: the same functions, the same lines)."""
     from ..data.meshset import MeshSet
+    from ..prepare import check_dataset
 
     t0 = time.perf_counter()
     ms = MeshSet.load(args.dir)
+    split, split_file, _ = check_dataset(ms, args.dir, seed=args.seed)
     dt = time.perf_counter() - t0
     s = ms.summary()
+    sizes = ", ".join(f"{k} {len(v)}" for k, v in split.items())
+    where = split_file.name if split_file is not None else f"seeded default, --seed {args.seed}"
     if args.json:
-        print(json.dumps({**s, "load_seconds": dt}, indent=1))
+        print(json.dumps({**s, "split": {k: len(v) for k, v in split.items()},
+                          "split_file": None if split_file is None else str(split_file), "load_seconds": dt},
+                         indent=1))
         return 0
     lo, hi = s["bbox_min"], s["bbox_max"]
     print(f"source    {s['source']}")
     print(f"meshes    {s['meshes']}")
     print(f"vertices  {s['vertices']}")
     print(f"faces     {s['faces']} triangles")
+    print(f"split     {sizes} ({where})")
     print(f"bbox      [{lo[0]:.4g}, {lo[1]:.4g}, {lo[2]:.4g}] .. [{hi[0]:.4g}, {hi[1]:.4g}, {hi[2]:.4g}]")
-    print(f"loaded in {dt:.2f} s")
+    print(f"checked in {dt:.2f} s")
     for w in s["warnings"]:
         print(f"warning: {w}")
     if not s["warnings"]:
@@ -46,9 +55,12 @@ def _ict(args) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("data", help="build and check registered mesh sets")
     dsub = p.add_subparsers(dest="data_cmd", metavar="ACTION")
-    c = dsub.add_parser("check", help="validate a folder of registered meshes and print a summary")
-    c.add_argument("dir", help="folder of .obj/.ply meshes (or one mesh file)")
+    c = dsub.add_parser("check", help="validate a folder of registered meshes (every rule prepare applies) "
+                                      "and print a summary")
+    c.add_argument("dir", help="folder of .obj/.ply meshes (and its split.json, if any)")
     c.add_argument("--json", action="store_true", help="print the summary as JSON")
+    c.add_argument("--seed", type=nonneg_int, default=0,
+                   help="seed of the default split when the folder has no split.json (as prepare --seed)")
     c.set_defaults(func=_check)
     i = dsub.add_parser("ict", help="sample faces from the ICT-FaceKit identity model")
     i.add_argument("--src", default=None, help="ICT-FaceKit folder (default: $SPECTRALMESH_ICT or ../shared/ict-facekit)")

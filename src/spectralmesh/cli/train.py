@@ -57,6 +57,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="train data-parallel in this many processes on this machine (torchrun --standalone; for "
                         "several machines run torchrun yourself, see the README)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-cache", action="store_true",
+                   help="write nothing to the cache of mesh hierarchies and graph tables ($SPECTRALMESH_CACHE, "
+                        "default ~/.cache/spectralmesh); entries already there are still used")
     add_overwrite(p)
     p.set_defaults(func=run)
 
@@ -97,14 +100,17 @@ def run(args: argparse.Namespace) -> int:
                 arch_options[k.strip()] = json.loads(v)
             except ValueError:
                 arch_options[k.strip()] = v
-    res = train(args.prepared, args.out, preset=args.preset, gamma=args.gamma, epochs=args.epochs,
-                seed=args.seed, device=args.device, resume=args.resume, progress=not args.no_progress,
-                latent_channels=args.latent_channels, precision=args.precision, threads=args.threads,
-                lr=args.lr, batch_size=args.batch_size, steps=args.steps, vertex_bias=args.vertex_bias,
-                clip_grad=args.clip_grad, overwrite=args.overwrite, architecture=args.arch,
-                linear_path=args.linear_path, linear_basis=args.linear_basis, linear_lr=args.linear_lr,
-                conditioning=args.conditioning,
-                arch_options=arch_options)
+    from ..cache import deferred_writes
+
+    with deferred_writes(commit=not args.no_cache):  # a failed training leaves the cache as it was
+        res = train(args.prepared, args.out, preset=args.preset, gamma=args.gamma, epochs=args.epochs,
+                    seed=args.seed, device=args.device, resume=args.resume, progress=not args.no_progress,
+                    latent_channels=args.latent_channels, precision=args.precision, threads=args.threads,
+                    lr=args.lr, batch_size=args.batch_size, steps=args.steps, vertex_bias=args.vertex_bias,
+                    clip_grad=args.clip_grad, overwrite=args.overwrite, architecture=args.arch,
+                    linear_path=args.linear_path, linear_basis=args.linear_basis, linear_lr=args.linear_lr,
+                    conditioning=args.conditioning,
+                    arch_options=arch_options)
     last = res.history[-1] if res.history else {}
     parts = [f"{k}={v:.4g}" for k, v in last.items() if k.startswith(("train_l1_", "val_l1_"))]
     first = res.epochs_done - res.epochs_trained

@@ -25,11 +25,12 @@ def build_ict_dataset(out: str | Path, n: int = 150, seed: int = 0, region: str 
 
     if n < 1:
         raise SpectralMeshError(f"--n {n}: need at least one mesh")
+    names = [f"ict_{region}_{i:04d}" for i in range(n)]
+    split = make_split(names, seed=seed, where=f"--n {n}")  # refuses a set too small before anything is written
     od = begin_dataset(out, overwrite=overwrite)
     out = od.path
     src = Path(src) if src is not None else default_source()
     verts, faces, weights = sample_faces(n, seed=seed, region=region, n_modes=n_modes, src=src)
-    names = [f"ict_{region}_{i:04d}" for i in range(n)]
     for name, v in tqdm(list(zip(names, verts)), desc="writing meshes", unit="mesh", disable=not progress):
         write_mesh(out / f"{name}.ply", v, faces, comments=[LICENCE_NOTICE])
     manifest = {
@@ -48,4 +49,4 @@ def build_ict_dataset(out: str | Path, n: int = 150, seed: int = 0, region: str 
         "meshes": [f"{nm}.ply" for nm in names],
         "weights": np.round(weights, 12).tolist(),
     }
-    return finish_dataset(od, manifest, make_split(names, seed=seed), seed)
+    return finish_dataset(od, manifest, split, seed)

@@ -627,7 +627,7 @@ def build_ict_multi_dataset(out: str | Path, n: int = 300, seed: int = 0, region
     region = _region_name(region)
     factors = sample_factors(n, seed=seed, rho=rho, pores=pores, shape_k=shape_k)
     names = [f"ictmulti_{region}_{i:04d}" for i in range(factors.n)]
-    split = make_split(names, seed=factors.seed)  # refuses n < 3 before anything is written
+    split = make_split(names, seed=factors.seed, where=f"--n {factors.n}")  # refuses a small n before any write
     model = _model_dir(src)
     tmpl = detail_template(model)
     od = begin_dataset(out, overwrite=overwrite)

@@ -4,7 +4,9 @@
 names the first offending file (exit code 2 at the command line):
 
 * a different vertex count, a different face table (the first differing face), NaN/Inf
-  coordinates, empty or truncated files, two files of one name (``x.obj`` beside ``x.ply``);
+  coordinates, empty or truncated files, two files of one name (``x.obj`` beside ``x.ply``), a
+  file stem that is not a valid mesh name (:func:`spectralmesh.data.splits.mesh_name`, the rule
+  ``split.json`` is read by);
 * a collapsed mesh (all vertices within :data:`COLLAPSE_RTOL` of the set's median size);
 * a mesh in other units: per-mesh RMS radius r_b about the centroid, factor f_b = r_b / median(r);
   an outlier has max(f, 1/f) >= :data:`SCALE_FACTOR` and a robust z-score
@@ -39,6 +41,36 @@ SCALE_Z = 6.0
 MIRROR_RATIO = 0.5
 #: meshes per chunk in the vectorised per-mesh checks (bounded memory for large sets)
 CHECK_CHUNK = 32
+
+
+def _unit_centred(V: np.ndarray) -> np.ndarray:
+    """Meshes (B,N,3) centred and divided by their largest coordinate (overflow-safe in any units)."""
+    V = np.asarray(V, dtype=np.float64)
+    Y = V / np.maximum(np.abs(V).max(axis=(1, 2)), 1e-300)[:, None, None]
+    Y = Y - Y.mean(axis=1, keepdims=True)
+    return Y / np.maximum(np.abs(Y).max(axis=(1, 2)), 1e-300)[:, None, None]
+
+
+def mirror_images(V: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """(B,) bool: which meshes V (B,N,3) are mirror images of ``ref`` (N,3), in any units and pose.
+
+    Each mesh is fitted to ``ref`` by the best rotation (Kabsch, det +1) and, reflected (x -> -x),
+    by the best rotation again (together: the best orthogonal map of det -1), both with their
+    optimal scale; a mirror image is one whose reflected fit leaves less than
+    :data:`MIRROR_RATIO` of the rotation's residual. A mesh symmetric under the reflection (with
+    its vertex correspondence) fits both ways equally and is not flagged.
+    """
+    from ..geometry.alignment import kabsch
+
+    Y = _unit_centred(V)
+    ref = _unit_centred(np.asarray(ref)[None])[0]
+
+    def residual(Z):  # after the optimal rotation and similarity scale
+        Z = np.einsum("bnj,bij->bni", Z, kabsch(Z, ref))
+        g = np.einsum("bnc,nc->b", Z, ref) / np.maximum(np.einsum("bnc,bnc->b", Z, Z), 1e-300)
+        return np.linalg.norm(Z * g[:, None, None] - ref, axis=(1, 2))
+
+    return residual(Y * np.array([-1.0, 1.0, 1.0])) < MIRROR_RATIO * residual(Y)
 
 
 @dataclass
@@ -76,15 +108,17 @@ class MeshSet:
         Files are read in chunks (bounded memory); with ``memmap`` the vertices go to that file
         (an ``.npy`` memory map), so a set larger than memory can be loaded.
         """
+        from .splits import mesh_name
+
         files = [Path(f) for f in files]
         if not files:
             raise MeshSetError("no mesh files given")
-        names = [p.stem for p in files]
+        names = [mesh_name(p.stem, f"{p}: mesh name") for p in files]  # the rule split.json is read by
         first: dict[str, Path] = {}
-        for p in files:
-            if p.stem in first:
-                raise MeshSetError(f"{first[p.stem]} and {p}: two meshes named {p.stem!r}; rename or remove one")
-            first[p.stem] = p
+        for p, n in zip(files, names):
+            if n in first:
+                raise MeshSetError(f"{first[n]} and {p}: two meshes named {n!r}; rename or remove one")
+            first[n] = p
         v0, s0, f0 = read_polygons(files[0])
         B, N = len(files), v0.shape[0]
         if memmap is not None:
@@ -187,7 +221,6 @@ class MeshSet:
 
     def check(self, topology: bool = True) -> list[str]:
         """Warnings (see the module docstring); every mesh is checked, in chunks."""
-        from ..geometry.alignment import kabsch
         from ..geometry.topology import (duplicate_faces, face_areas_batch, misoriented_edges,
                                          nonmanifold_edges)
 
@@ -221,23 +254,10 @@ class MeshSet:
             b, f, cnt = first_tiny
             out.append(f"zero-area faces in {n_tiny} mesh(es) (first: {self._label(b)}, {cnt} faces, face {f})")
         if len(self) > 1:
-            ref = self.vertices[0] - self.vertices[0].mean(axis=0)
-            ref = ref / max(np.abs(ref).max(), 1e-300)
             mirrored = []
             for s in range(0, len(self), CHECK_CHUNK):
-                V = self.vertices[s:s + CHECK_CHUNK]
-                Y = V - V.mean(axis=1, keepdims=True)
-                Y = Y / np.maximum(np.abs(Y).max(axis=(1, 2)), 1e-300)[:, None, None]
-                R = kabsch(Y, ref)
-                Ymir = Y * np.array([-1.0, 1.0, 1.0])
-                Rm = kabsch(Ymir, ref)
-                # residuals after the optimal similarity scale
-                def res(Z):
-                    g = np.einsum("bnc,nc->b", Z, ref) / np.einsum("bnc,bnc->b", Z, Z)
-                    return np.linalg.norm(Z * g[:, None, None] - ref, axis=(1, 2))
-                r_rot = res(np.einsum("bnj,bij->bni", Y, R))
-                r_mir = res(np.einsum("bnj,bij->bni", Ymir, Rm))
-                mirrored += (s + np.flatnonzero(r_mir < MIRROR_RATIO * r_rot)).tolist()
+                mirrored += (s + np.flatnonzero(mirror_images(self.vertices[s:s + CHECK_CHUNK],
+                                                              self.vertices[0]))).tolist()
             if len(mirrored) > len(self) / 2:  # the first mesh is the odd one out
                 mirrored = sorted(set(range(len(self))) - set(mirrored))
             if mirrored:

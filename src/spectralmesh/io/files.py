@@ -8,6 +8,9 @@ Rules (README, "What happens with bad input"):
 * nothing that exists is replaced unless the command was given ``--overwrite``
   (:class:`OutputDir`, :func:`output_file`); a batch of outputs is checked as a whole before the
   first byte is written, so a refused command leaves no partial result;
+* an input is never an output: an output path that is one of the command's input files (after
+  resolving symlinks and relative paths) is refused even with ``--overwrite``
+  (:func:`refuse_inputs`; :class:`OutputDir` and :func:`output_file` take the inputs);
 * names that collide are made unique deterministically: the first keeps its name, later ones get
   ``_2``, ``_3``, ... (:func:`unique_names`);
 * files are written to a temporary name in the same folder and moved into place
@@ -76,13 +79,40 @@ def unique_names(names: Sequence[str]) -> list[str]:
     return out
 
 
+def refuse_inputs(outputs: Iterable[str | Path], inputs: Iterable[str | Path | None]) -> None:
+    """An input is never an output: refuse (even with ``--overwrite``) any of ``outputs`` that is
+    one of ``inputs`` once symlinks and relative paths are resolved (or a hard link to it), naming the file. ``None``
+    inputs are skipped; an output may be a file or a directory (``prepare --out`` = its data set)."""
+    def keys(p) -> list:
+        k: list = [os.path.realpath(p)]
+        try:  # a hard link is the same file under another name
+            st = os.stat(p)
+            k.append((st.st_dev, st.st_ino))
+        except OSError:
+            pass
+        return k
+
+    seen = {k: Path(p) for p in inputs if p is not None for k in keys(p)}
+    if not seen:
+        return
+    for o in outputs:
+        hit = next((seen[k] for k in keys(o) if k in seen), None)
+        if hit is not None:
+            same = "" if Path(o) == hit else f" (as {hit})"
+            raise SpectralMeshError(f"{o}: is an input of this command{same}; an input is never an output, "
+                                    "even with --overwrite: choose another --out")
+
+
 def _exists_error(path: Path) -> SpectralMeshError:
     return SpectralMeshError(f"{path}: exists already (pass --overwrite to replace it)")
 
 
-def output_file(path: str | Path, overwrite: bool = False, option: str = "--out") -> Path:
-    """A single output file: its folder may be created; an existing file needs ``overwrite``."""
+def output_file(path: str | Path, overwrite: bool = False, option: str = "--out",
+                inputs: Iterable[str | Path | None] = ()) -> Path:
+    """A single output file: its folder may be created; an existing file needs ``overwrite``; one
+    of the command's ``inputs`` is refused (:func:`refuse_inputs`)."""
     path = Path(path)
+    refuse_inputs([path], inputs)
     if path.is_dir():
         raise SpectralMeshError(f"{option} {path}: is a directory, expected a file name")
     if path.exists() and not overwrite:
@@ -98,13 +128,16 @@ class OutputDir:
 
     ``plan(names, suffix)`` reserves a batch of files (checks names, clashes and existing files
     before anything is written); ``path(name)`` reserves one. The folder is created on first
-    use. With ``overwrite`` existing files may be replaced (never a directory).
+    use. With ``overwrite`` existing files may be replaced (never a directory, never one of the
+    command's ``inputs``: :func:`refuse_inputs`).
     """
 
-    def __init__(self, path: str | Path, overwrite: bool = False, option: str = "--out"):
+    def __init__(self, path: str | Path, overwrite: bool = False, option: str = "--out",
+                 inputs: Iterable[str | Path | None] = ()):
         self.path = Path(path)
         self.overwrite = bool(overwrite)
         self.option = option
+        self.inputs = [p for p in inputs if p is not None]
         if self.path.exists() and not self.path.is_dir():
             raise SpectralMeshError(f"{option} {self.path}: exists and is not a directory")
         self._reserved: set[str] = set()
@@ -148,6 +181,7 @@ class OutputDir:
         if dup:
             raise SpectralMeshError(f"{self.option} {self.path}: output name {sorted(dup)[0]!r} used twice")
         paths = [self.path / n for n in names]
+        refuse_inputs(paths, self.inputs)
         for p in paths:
             if p.is_dir():
                 raise SpectralMeshError(f"{p}: is a directory; cannot write a file there")

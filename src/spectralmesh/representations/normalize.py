@@ -9,6 +9,11 @@ Both expose the affine map back to physical feature space, x_phys = x * scale + 
 / ``destd`` of eq. 7-8), with ``scale`` and ``offset`` broadcastable to (N, C), so that the L1
 training loss in physical space is |scale * (out - target)|.
 
+Noise guard: a channel whose spread over the training set (the largest over vertices) is below
+:data:`NOISE_RTOL` times the channel's magnitude (its largest |value|) is floating-point noise
+around a constant, not data: it is treated as constant (scale 1), never stretched to [-1, 1]
+(identical training meshes gave scales of 1e-13 before; ``prepare`` refuses such sets).
+
 Statistics are arrays (float64) plus a JSON-able config; ``save``/``load`` write safetensors
 (no pickle). Inputs are (B, N, C) (or (N, C) for one sample) float arrays.
 """
@@ -25,6 +30,18 @@ from ..errors import SpectralMeshError
 __all__ = ["MinMaxNormalizer", "Standardizer", "IdentityNormalizer", "load_normalizer"]
 
 _FORMAT = "spectralmesh.normalizer/1"
+#: a channel's spread below this fraction of its magnitude is rounding noise (float64 carries ~16
+#: digits, the pipeline's band split and DR lose at most ~4; no measured data varies that little)
+NOISE_RTOL = 1e-8
+
+
+def _noise_guard(scale: np.ndarray, spread: np.ndarray, magnitude: np.ndarray) -> np.ndarray:
+    """``scale`` with every channel whose largest ``spread`` (over vertices, axis 0) is within
+    :data:`NOISE_RTOL` of its largest ``magnitude`` set to 1 (constant: nothing to stretch)."""
+    ref = spread.max(axis=0, keepdims=True)
+    mag = magnitude.max(axis=0, keepdims=True)
+    noise = (ref <= NOISE_RTOL * mag) | (ref <= 0)
+    return np.where(noise, 1.0, scale)
 
 
 def _batch(X: np.ndarray, what: str) -> np.ndarray:
@@ -157,7 +174,7 @@ class MinMaxNormalizer(_Affine):
         scale = np.maximum(half, self.floor * ref)
         scale = np.where(scale > 0, scale, 1.0)
         self.offset = 0.5 * (hi + lo)
-        self.scale = scale
+        self.scale = _noise_guard(scale, half, np.maximum(np.abs(hi), np.abs(lo)))
         return self
 
     def norm(self, X: np.ndarray) -> np.ndarray:
@@ -221,10 +238,11 @@ class Standardizer(_Affine):
             raise SpectralMeshError("Standardizer.fit: no samples")
         mean, sd = self._mean, np.sqrt(self._m2 / self._n)
         del self._n, self._mean, self._m2
+        spread = sd
         ref = sd.max(axis=0, keepdims=True)
         sd = np.maximum(sd, self.floor * ref)
         self.offset = mean
-        self.scale = np.where(sd > 0, sd, 1.0)
+        self.scale = _noise_guard(np.where(sd > 0, sd, 1.0), spread, np.abs(mean) + spread)
         return self
 
     def std(self, X: np.ndarray) -> np.ndarray:

@@ -235,7 +235,9 @@ def load_or_compute_basis(V: np.ndarray, F: np.ndarray, k: int = 500, cache_dir:
             return b
     b = compute_basis(V, F, k, method, None, **options)
     b.info.update(cache_key=key, cache_path=str(path))
-    b.save(path)
+    from ..cache import store
+
+    store(path, b.save)  # atomic; held back until the command succeeds (spectralmesh.cache)
     b.info["cache"] = "miss"
     return b
 

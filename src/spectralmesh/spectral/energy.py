@@ -6,11 +6,15 @@ M-orthonormal eigenvectors (Parseval): ||d||_M^2 = sum_j (u_j^T M d)^2 over all 
     E(k) = sum_b ||U_(k)^T M d_b||^2 / sum_b ||d_b||_M^2
 
 is the fraction of the energy that the low band of eq. 5 (X d = U_(k) U_(k)^T M d) keeps.
+:func:`energy_spectrum` accumulates it a chunk of meshes at a time; :func:`smallest_k_reaching`
+and :func:`knee_index` read a k off the curve (the ``energy`` and ``knee`` criteria of
+``prepare --k auto``, :mod:`spectralmesh.spectral.k_criteria`); :func:`plot_energy` marks the
+chosen k, :func:`spectrum_folder` plots a prepared directory's recorded curve.
 """
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 
@@ -19,18 +23,58 @@ from ..errors import SpectralMeshError
 
 def energy_below_k(deformations: np.ndarray, basis: Any) -> np.ndarray:
     """E(k) for k = 1..basis.k: cumulative fraction of the M-norm energy (k,), nondecreasing."""
-    D = np.asarray(deformations, dtype=np.float64)
-    if D.ndim == 2:
-        D = D[None]
-    if D.ndim != 3 or D.shape[1] != basis.n_vertices:
-        raise SpectralMeshError(f"deformations must be (B, {basis.n_vertices}, C), got {D.shape}")
+    return energy_fraction(*energy_spectrum([deformations], basis))
+
+
+def energy_spectrum(chunks: Iterable[np.ndarray], basis: Any, mean: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, float]:
+    """Streamed: (e, total) with e_j = sum_b (u_j^T M d_b)^2 (k,) the energy on eigenvector j
+    and total = sum_b ||d_b||_M^2, over the deformations d_b = P_b - ``mean`` of every chunk of
+    shapes (B, N, C) (``mean`` None: the chunks are deformations already). E(k) is
+    cumsum(e)[k-1] / total (:func:`energy_fraction`); memory is one chunk, whatever the set."""
     m = np.asarray(basis.mass, dtype=np.float64)
-    total = float(np.einsum("bnc,n,bnc->", D, m, D))
-    if total <= 0:
+    splitter = basis.splitter()
+    per_k = np.zeros(basis.k)
+    total = 0.0
+    for P in chunks:
+        D = np.asarray(P, dtype=np.float64)
+        if D.ndim == 2:
+            D = D[None]
+        if D.ndim != 3 or D.shape[1] != basis.n_vertices:
+            raise SpectralMeshError(f"deformations must be (B, {basis.n_vertices}, C), got {D.shape}")
+        if mean is not None:
+            D = D - np.asarray(mean, dtype=np.float64)
+        total += float(np.einsum("bnc,n,bnc->", D, m, D))
+        coef = splitter.coefficients(D)  # (B, k, C): U^T M d_b
+        per_k += np.einsum("bkc,bkc->k", coef, coef)
+    return per_k, total
+
+
+def energy_fraction(per_k: np.ndarray, total: float) -> np.ndarray:
+    """E(k) = sum_{j<=k} e_j / total for k = 1..len(e) (module docstring; Parseval in the M inner product)."""
+    if not total > 0:
         raise SpectralMeshError("the deformations are all zero: no energy to split (need a data set of shapes)")
-    coef = basis.splitter().coefficients(D)  # (B, k, C)
-    per_k = np.einsum("bkc,bkc->k", coef, coef)
     return np.cumsum(per_k) / total
+
+
+def smallest_k_reaching(E: np.ndarray, share: float) -> int | None:
+    """The smallest k (1-based) with E(k) >= share, or None when no k of the curve reaches it."""
+    hit = np.flatnonzero(np.asarray(E) >= share)
+    return int(hit[0]) + 1 if len(hit) else None
+
+
+def knee_index(E: np.ndarray) -> tuple[int | None, np.ndarray]:
+    """(k*, y - x): the 1-based knee of a nondecreasing curve E(k), k = 1..n (Kneedle, Satopaa et al.
+    2011): with x_k = (k - 1) / (n - 1) and y_k = (E(k) - E(1)) / (E(n) - E(1)), k* = argmax (y_k - x_k),
+    the point farthest above the chord; None when no point lies above it (no bend)."""
+    E = np.asarray(E, dtype=np.float64)
+    n = len(E)
+    if n < 3 or not E[-1] > E[0]:
+        return None, np.zeros(n)
+    x = np.arange(n) / (n - 1)
+    gap = (E - E[0]) / (E[-1] - E[0]) - x
+    i = int(np.argmax(gap))
+    return (i + 1 if gap[i] > 1e-12 else None), gap
 
 
 def deformations_from_mean(shapes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -68,8 +112,9 @@ def plot_eigenvalues(eigenvalues: np.ndarray, path: str | Path, title: str | Non
 
 
 def plot_energy(fraction: np.ndarray, path: str | Path, title: str | None = None,
-                marks: Sequence[float] = (0.9, 0.99, 0.999)) -> Path:
-    """PNG of E(k) (fraction of deformation energy below k), with the k reaching each mark."""
+                marks: Sequence[float] = (0.9, 0.99, 0.999), chosen: tuple[int, str] | None = None) -> Path:
+    """PNG of E(k) (fraction of deformation energy below k), with the k reaching each mark and,
+    with ``chosen = (k, label)``, the chosen k (``prepare --k auto``) marked on both panels."""
     plt = _pyplot()
     E = np.asarray(fraction)
     ks = np.arange(1, len(E) + 1)
@@ -87,6 +132,14 @@ def plot_energy(fraction: np.ndarray, path: str | Path, title: str | None = None
             kk = int(ks[hit[0]])
             ax.axvline(kk, color="gray", lw=0.8, ls=":")
             ax.annotate(f"{mk:g} at k={kk}", (kk, mk), xytext=(5, -12), textcoords="offset points", fontsize=8)
+    if chosen is not None:
+        kc, label = int(chosen[0]), str(chosen[1])
+        for a in (ax, ax2):
+            a.axvline(kc, color="tab:red", lw=1.2)
+        if 1 <= kc <= len(E):
+            ax.plot([kc], [E[kc - 1]], "o", color="tab:red", ms=4)
+        ax.annotate(f"chosen k={kc}" + (f" ({label})" if label else ""), (kc, 0.05), xytext=(5, 0),
+                    textcoords="offset points", fontsize=8, color="tab:red")
     for a in (ax, ax2):
         a.grid(alpha=0.3)
     fig.suptitle(title or "Deformation energy (M-norm) below each k")
@@ -97,9 +150,11 @@ def plot_energy(fraction: np.ndarray, path: str | Path, title: str | None = None
 
 def spectrum_report(mesh: str | Path, k: int, out: str | Path, dataset: Sequence[str | Path] | None = None,
                     method: str = "auto", cache_dir: str | Path | None = None, threads: int | None = None,
-                    overwrite: bool = False) -> dict[str, Any]:
+                    overwrite: bool = False, share: float = 0.99) -> dict[str, Any]:
     """Basis of ``mesh`` written to ``out`` (basis.safetensors, eigenvalues.png, summary.json) and,
-    with a data set of registered meshes, energy.png: E(k) of their deformations from their mean.
+    with a data set of registered meshes, energy.png: E(k) of their deformations from their mean,
+    with the k of the ``energy`` criterion (the smallest k with E(k) >= ``share``) marked when
+    k reaches it. (A folder, prepared or of meshes: :func:`spectrum_folder`.)
 
     ``dataset``: mesh files or folders of .obj/.ply files sharing the mesh's connectivity.
     """
@@ -136,10 +191,11 @@ def spectrum_report(mesh: str | Path, k: int, out: str | Path, dataset: Sequence
     if files:
         D, _ = deformations_from_mean(np.stack(shapes))
         E = energy_below_k(D, basis)
-        energy_png = plot_energy(E, out / "energy.png",
-                                 title=f"{len(files)} meshes: deformation energy below k")
+        k_energy = smallest_k_reaching(E, share)
+        energy_png = plot_energy(E, out / "energy.png", title=f"{len(files)} meshes: deformation energy below k",
+                                 chosen=None if k_energy is None else (k_energy, f"energy {share:.1%}"))
         summary.update(n_dataset=len(files), energy_png=str(energy_png), energy_at_k=float(E[-1]),
-                       energy=E.tolist())
+                       share=share, k_energy=k_energy, energy=E.tolist())
     else:
         summary["energy_note"] = ("deformation energy needs a data set of registered meshes: "
                                   "pass --dataset DIR_OR_FILES or several MESH files")
@@ -161,3 +217,103 @@ def _dataset_files(items: Sequence[str | Path]) -> list[Path]:
         else:
             raise SpectralMeshError(f"{p}: no such mesh file or folder")
     return files
+
+
+def spectrum_folder(folder: str | Path, out: str | Path, k: int = 500, share: float = 0.99, seed: int = 0,
+                    method: str = "auto", cache_dir: str | Path | None = None, threads: int | None = None,
+                    overwrite: bool = False) -> dict[str, Any]:
+    """energy.png (E(k) with the chosen k marked), eigenvalues.png and summary.json of a folder.
+
+    * a **prepared directory** (prepared.json): made with ``prepare --k auto``, the recorded curve
+      and the k its criterion chose (prepared.json's ``k_choice``; nothing is recomputed); made
+      with a fixed k, E(k) for k = 1..that k from its training meshes and basis, that k marked.
+    * a **data set folder** of registered meshes: as ``prepare`` would see it, the training split
+      (split.json, else the seeded split) aligned to its mean (section 4.1), the basis of the
+      mean with ``k`` vectors, and the k of the ``energy`` criterion (the smallest k with
+      E(k) >= ``share``) and of the ``knee`` criterion; validation and test meshes are not read.
+    """
+    from ..io.files import OutputDir, write_json
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise SpectralMeshError(f"{folder}: no such folder")
+    if not (isinstance(share, float) and 0 < share < 1):
+        raise SpectralMeshError(f"--k-energy {share!r}: must be a number strictly between 0 and 1")
+    od = OutputDir(out, overwrite=overwrite)
+    od.plan(["energy.png", "eigenvalues.png", "summary.json"])
+    if (folder / "prepared.json").is_file():
+        E, basis, chosen, summary = _prepared_energy(folder)
+    else:
+        E, basis, chosen, summary = _dataset_energy(folder, k, share, seed, method, cache_dir, threads)
+    od.mkdir()
+    summary["energy_png"] = str(plot_energy(E, od.path / "energy.png", chosen=chosen,
+                                            title=f"{folder.name}: deformation energy below k"))
+    summary["eigenvalues_png"] = str(plot_eigenvalues(basis.eigenvalues, od.path / "eigenvalues.png",
+                                                      title=f"{folder.name}: first {basis.k} eigenvalues"))
+    summary.update(k_chosen=int(chosen[0]), chosen_by=chosen[1], energy_at_chosen=float(E[chosen[0] - 1]),
+                   energy=E.tolist())
+    write_json(od.path / "summary.json", summary)
+    return summary
+
+
+def _prepared_energy(folder: Path):
+    """(E, basis, (k, label), summary) of a prepared directory (:func:`spectrum_folder`)."""
+    from ..io.files import read_json
+    from ..io.schema import field, list_of
+    from ..io.tensors import open_tensors, read_tensors
+    from .basis import SpectralBasis
+
+    mf = folder / "prepared.json"
+    meta = read_json(mf, "prepared.json")
+    k = field(meta, "k", "int", mf, required=False, nullable=True)
+    if k is None or not (folder / "basis.safetensors").is_file():
+        raise SpectralMeshError(f"{mf}: a single band (no k, no spectral basis): no energy below k to plot")
+    b = read_tensors(folder / "basis.safetensors", required=("U", "eigenvalues", "mass"))
+    basis = SpectralBasis(U=b["U"], eigenvalues=b["eigenvalues"], mass=b["mass"])
+    kc = field(meta, "k_choice", "dict", mf, required=False)
+    summary: dict[str, Any] = {"prepared": str(folder), "k": k}
+    if kc is not None:
+        name = field(kc, "criterion", "str", mf, "k_choice")
+        E = np.asarray(list_of(field(kc, "curve", "dict", mf, "k_choice"), "energy", "number", mf, "k_choice.curve",
+                               min_len=1), dtype=np.float64)
+        if field(kc, "k", "int", mf, "k_choice") != k or not 1 <= k <= len(E):
+            raise SpectralMeshError(f"{mf}: field 'k_choice' does not match k = {k}")
+        summary["k_choice"] = {"criterion": name, "line": kc.get("line"), "options": kc.get("options")}
+        return E, basis, (k, f"{name} criterion"), summary
+    with open_tensors(folder / "features.safetensors") as f:
+        A = f.get("aligned/train")
+    mean = read_tensors(folder / "template.safetensors", required=("mean",))["mean"]
+    E = energy_fraction(*energy_spectrum([A], basis, mean=mean))
+    return E, basis, (k, "prepare --k"), summary
+
+
+def _dataset_energy(folder: Path, k: int, share: float, seed: int, method: str, cache_dir, threads):
+    """(E, basis, (k, label), summary) of a data set folder's training split (:func:`spectrum_folder`)."""
+    from ..data.meshset import MeshSet
+    from ..data.splits import dataset_split, mesh_name
+    from ..geometry.alignment import fit_frame
+    from .basis import compute_basis
+
+    files = MeshSet.list_files(folder)
+    names = [mesh_name(p.stem, f"{p}: mesh name") for p in files]
+    split, _ = dataset_split(names, folder, seed)
+    by_name = dict(zip(names, files))
+    ms = MeshSet.from_files([by_name[n] for n in split["train"]])  # in prepare's order; val/test unread
+    if not 1 <= k < ms.n_vertices:
+        raise SpectralMeshError(f"--k {k}: must be between 1 and the vertex count - 1 ({ms.n_vertices - 1})")
+    frame = fit_frame(ms.vertices)
+    A, _ = frame.align(ms.vertices, mode="rigid")
+    basis = compute_basis(frame.mean, ms.faces, k=k, method=method, cache_dir=cache_dir, threads=threads)
+    E = energy_fraction(*energy_spectrum([A], basis, mean=frame.mean))
+    k_energy = smallest_k_reaching(E, share)
+    k_knee, _ = knee_index(E)
+    summary: dict[str, Any] = {"dataset": str(folder), "n_train": len(ms), "k": basis.k, "share": share,
+                               "k_energy": k_energy, "k_knee": k_knee}
+    if k_energy is not None:
+        return E, basis, (k_energy, f"energy {share:.1%}"), summary
+    # the share is not reached below --k: the curve is still worth seeing; mark its knee (or k) and say so
+    summary["note"] = (f"--k-energy {share:g}: even k = {basis.k} holds only {E[-1]:.4%} of the train deformations' "
+                       "M-norm energy (raise --k to find the energy criterion's k)")
+    if k_knee is not None:
+        return E, basis, (k_knee, f"knee; {share:.1%} not reached below k = {basis.k}"), summary
+    return E, basis, (basis.k, f"k; {share:.1%} not reached"), summary

@@ -157,10 +157,15 @@ class LoadedModel:
         return (x - self.offset[band].to(x.device)) / self.scale[band].to(x.device)
 
 
+def _unit_interval(v) -> str | None:
+    """The Conditioning Factor's range (section 5): gamma in [0, 1]."""
+    return None if 0.0 <= v <= 1.0 else f"(the conditioning factor gamma) must be in [0, 1], got {v!r}"
+
+
 def read_config(path: str | Path) -> dict:
     """config.json of a model directory, checked field by field."""
     from ..io.files import read_json
-    from ..io.schema import field, list_of, one_of
+    from ..io.schema import bad_field, field, list_of, one_of, positive
 
     cf = Path(path) / CONFIG
     doc = read_json(cf, "model config")
@@ -168,16 +173,52 @@ def read_config(path: str | Path) -> dict:
     model = field(doc, "model", "dict", cf)
     for i, b in enumerate(list_of(model, "bands", "dict", cf, "model", min_len=1)):
         field(b, "name", "str", cf, f"model.bands[{i}]")
-        field(b, "channels", "int", cf, f"model.bands[{i}]")
-        field(b, "latent_channels", "int", cf, f"model.bands[{i}]", required=False)
-    field(model, "n_vertices", "int", cf, "model")
-    field(model, "gamma", "number", cf, "model", required=False)
-    list_of(model, "hidden", "int", cf, "model", required=False)
+        field(b, "channels", "int", cf, f"model.bands[{i}]", check=positive)
+        field(b, "latent_channels", "int", cf, f"model.bands[{i}]", required=False, check=positive)
+    field(model, "n_vertices", "int", cf, "model", check=positive)
+    field(model, "n_latent", "int", cf, "model", required=False, check=positive)
+    field(model, "gamma", "number", cf, "model", required=False, check=_unit_interval)
+    for i, h in enumerate(list_of(model, "hidden", "int", cf, "model", required=False)):
+        if h <= 0:
+            raise bad_field(cf, f"model.hidden[{i}]", f"must be positive, got {h}")
     tr = field(doc, "training", "dict", cf, required=False, default={})
     field(tr, "epochs", "int", cf, "training", required=False)
     field(tr, "seed", "int", cf, "training", required=False)
     field(doc, "preset", "dict", cf, required=False)
     return doc
+
+
+def _broadcasts(shape, to: tuple[int, int]) -> bool:
+    try:
+        return tuple(torch.broadcast_shapes(tuple(shape), to)) == to
+    except RuntimeError:
+        return False
+
+
+def load_weights(module: torch.nn.Module, state: dict[str, torch.Tensor], weights: Path, config: Path) -> None:
+    """Load ``state`` (read from ``weights``) into ``module`` (built from ``config``) or refuse in one
+    line naming the first tensor that is missing, of another shape (found vs expected), unexpected,
+    or holding NaN or Inf."""
+    expected = module.state_dict()
+    cfg = getattr(module, "config", None)
+    sizes = "" if cfg is None else (f" (model.hidden {cfg.hidden}, n_latent {cfg.n_latent}, bands "
+                                    + ", ".join(f"{b.name}: {b.channels}ch -> {b.latent_channels}" for b in cfg.bands)
+                                    + ")")
+    for k, t in expected.items():
+        if k not in state:
+            raise SpectralMeshError(f"{weights}: no tensor {k!r}; {config}{sizes} expects one of shape "
+                                    f"{tuple(t.shape)} (weights and config of different models?)")
+        if tuple(state[k].shape) != tuple(t.shape):
+            raise SpectralMeshError(f"{weights}: tensor {k!r} has shape {tuple(state[k].shape)}, {config}{sizes} "
+                                    f"expects {tuple(t.shape)} (weights and config of different models?)")
+    extra = [k for k in state if k not in expected]
+    if extra:
+        raise SpectralMeshError(f"{weights}: tensor {extra[0]!r} is not part of the network {config}{sizes} "
+                                f"describes ({len(extra)} such tensor(s); weights and config of different models?)")
+    for k, t in state.items():
+        if t.is_floating_point() and not torch.isfinite(t).all():
+            raise SpectralMeshError(f"{weights}: tensor {k!r} holds NaN or Inf")
+    module.load_state_dict(state, strict=True)
 
 
 def load_model(path: str | Path, device: str | torch.device = "cpu") -> LoadedModel:
@@ -189,10 +230,13 @@ def load_model(path: str | Path, device: str | torch.device = "cpu") -> LoadedMo
         if not (path / name).is_file():
             raise SpectralMeshError(f"{path / name}: missing from the model directory")
     doc = read_config(path)
+    cf = path / CONFIG
     try:
         mcfg = ModelConfig.from_dict(doc["model"])
     except (TypeError, KeyError) as e:
-        raise SpectralMeshError(f"{path / CONFIG}: field 'model' malformed ({e})") from None
+        raise SpectralMeshError(f"{cf}: field 'model' malformed ({e})") from None
+    except SpectralMeshError as e:  # a value ModelConfig refuses (band names, gamma, condition_on, options)
+        raise SpectralMeshError(f"{cf}: {e}") from None
     arch = get_architecture(mcfg.architecture)
     try:
         artifacts = arch.load_artifacts(path)
@@ -204,14 +248,9 @@ def load_model(path: str | Path, device: str | torch.device = "cpu") -> LoadedMo
     try:
         module = SpectralMeshVAE(mcfg, artifacts)
     except (IndexError, ValueError, RuntimeError) as e:
-        if isinstance(e, SpectralMeshError):
-            raise SpectralMeshError(f"{path}: {e}") from None
-        raise SpectralMeshError(f"{path / HIERARCHY}: does not match {path / CONFIG} ({e})") from None
-    state = load_tensors(path / WEIGHTS)
-    missing, unexpected = module.load_state_dict(state, strict=False)
-    if missing or unexpected:
-        raise SpectralMeshError(f"{path / WEIGHTS}: weights do not match the config "
-                                f"(missing {list(missing)[:3]}, unexpected {list(unexpected)[:3]})")
+        tables = HIERARCHY if isinstance(artifacts, Hierarchy) else "architecture tables"
+        raise SpectralMeshError(f"{cf}: does not match the model's {tables} ({e})") from None
+    load_weights(module, load_tensors(path / WEIGHTS), path / WEIGHTS, cf)
     norm = load_tensors(path / NORMALISATION)
     scale, offset = {}, {}
     for b in mcfg.bands:
@@ -219,7 +258,13 @@ def load_model(path: str | Path, device: str | torch.device = "cpu") -> LoadedMo
             key = f"{b.name}/{k}"
             if key not in norm:
                 raise SpectralMeshError(f"{path / NORMALISATION}: no '{key}'")
-            store[b.name] = norm[key]
+            t = norm[key]
+            if not _broadcasts(t.shape, (mcfg.n_vertices, b.channels)):
+                raise SpectralMeshError(f"{path / NORMALISATION}: '{key}' has shape {tuple(t.shape)}, {cf} describes "
+                                        f"({mcfg.n_vertices}, {b.channels})")
+            if not torch.isfinite(t).all():
+                raise SpectralMeshError(f"{path / NORMALISATION}: '{key}' holds NaN or Inf")
+            store[b.name] = t
     module.eval()
     out = LoadedModel(path=path, config=doc, model_config=mcfg, module=module, hierarchy=hierarchy, artifacts=artifacts,
                       scale=scale, offset=offset)

@@ -612,7 +612,9 @@ def _train(prepared, out, preset, gamma, epochs, seed, device, resume, progress,
     distributed.broadcast_error(dist, problem)
     out = st.out
 
-    def refuse_non_empty() -> None:
+    def refuse_non_empty(probe: bool = True) -> None:
+        if probe and out.is_dir():
+            RunLock.refuse_if_held(out)  # a live run is named (PID) before any advice about flags
         if resume or not out.is_dir():
             return
         if (out / CHECKPOINT_JSON).exists() and not overwrite:
@@ -630,7 +632,7 @@ def _train(prepared, out, preset, gamma, epochs, seed, device, resume, progress,
                     raise SpectralMeshError(f"--out {out}: exists and is not a directory")
                 lock.acquire()
                 remove_stale_temporaries(out, locked=True)
-                refuse_non_empty()  # again under the lock: another run may have started meanwhile
+                refuse_non_empty(probe=False)  # again under the lock: another run may have started meanwhile
                 if not resume and any(p.name != LOCK_NAME for p in out.iterdir()):
                     _clear_run(out)
             except SpectralMeshError as e:

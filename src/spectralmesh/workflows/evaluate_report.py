@@ -83,10 +83,9 @@ def write_eval_report(cfg, results: dict, summary: dict, apps: dict | None = Non
     md += ["## Pareto front (test, L1 vs DAME*)", "", "![test](pareto_test.png) ![train](pareto_train.png)", "",
            "On the test front: " + ", ".join(front) + ".",
            "Among the networks alone (the paper's comparison): " + ", ".join(net_front) + ".", ""]
-    try:
-        md += _render_rows(cfg, results, prepared_of)
-    except Exception as e:  # rendering is illustrative; the numbers above stand without it
-        md += [f"(render rows skipped: {type(e).__name__}: {e})", ""]
+    # No try/except: the renderer never fails for want of OpenGL (render_mesh falls back to the numpy
+    # rasteriser, render/backends.py), so an error here is a bug and must be seen (one once hid a NameError).
+    md += _render_rows(cfg, results, prepared_of)
     if apps:
         md += _applications_md(out, apps)
     p = out / "report.md"
@@ -103,6 +102,8 @@ def _render_rows(cfg, results: dict, prepared_of) -> list[str]:
     out = Path(cfg.out)
     ref = "ours" if "ours" in results else next(iter(results))
     per = np.asarray(results[ref]["splits"]["test"]["per_mesh_l1_x1e3"])
+    if per.size == 0:
+        return ["(no render rows: the test split is empty)", ""]
     order = np.argsort(per)
     pick = [int(order[-1]), int(order[len(order) // 2])]
     prep = prepared_of(out, ref)
