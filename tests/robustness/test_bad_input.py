@@ -586,6 +586,26 @@ def debug_after_the_subcommand(w):
     return Case(["data", "check", str(w.good["data"]), "--debug"], rc=0)
 
 
+# ----------------------------------------------------------------------------- bench
+
+@pytest.mark.parametrize("bench", ["spectral", "all"])
+@pytest.mark.parametrize("val", ["-3", "0", "two"])
+def test_bench_bad_threads(world, bench, val):
+    _run(world, Case(["bench", bench, "--threads", val, "--json", str(world.root / "b.json")], says=("--threads",)))
+
+
+@case
+def bench_threads_negative(w):
+    return Case(["bench", "spectral", "--threads", "-3", "--json", str(w.root / "b.json")],
+                says=("--threads", ">= 1", "-3"))
+
+
+@case
+def bench_studio_without_a_model(w):
+    return Case(["bench", "studio", "--model", str(w.root / "nomodel"), "--json", str(w.root / "b.json")],
+                says=(str(w.root / "nomodel"), "no such model directory", "--make-model"))
+
+
 # ----------------------------------------------------------------------------- every named case
 
 @pytest.mark.parametrize("name", sorted(n for n in CASES if MODULE_OF[n] == __name__))

@@ -22,9 +22,11 @@ def test_evaluate_tiny_on_12_heads(tmp_path, ict_root):
     assert "Table 3" in report and "Table 4" in report and (tmp_path / "eval" / "pareto_test.png").is_file()
     assert "PCA-9" in doc["variants"]["pca64"]["label"]  # 10 training meshes: 9 components, said so
     assert "per vertex" in report and "DAME*" in report and "tiny" in report
-    # a rerun reuses every finished variant
+    # a rerun reuses every finished variant, and then the report and its figures
+    stamp = {q: q.stat().st_mtime_ns for q in (tmp_path / "eval").rglob("*") if q.is_file()}
     again = evaluate(cfg)
-    assert again == summary
+    assert again == doc
+    assert {q: q.stat().st_mtime_ns for q in (tmp_path / "eval").rglob("*") if q.is_file()} == stamp
 
 
 def test_evaluate_on_a_multi_frequency_set_reports_swaps_and_figures(tmp_path, ict_root):

@@ -2,6 +2,7 @@
 detail transfer, validation of every page value, exports that round-trip with `decode`."""
 from __future__ import annotations
 
+import json
 import logging
 
 import numpy as np
@@ -238,8 +239,12 @@ def test_inputs_checked_against_the_model(model_g0, tmp_path):
     with pytest.raises(SpectralMeshError, match="face table"):
         read_inputs([tmp_path / "faces.ply"], model)
     (tmp_path / "bad.json").write_text('{"format": "spectralmesh-codes", "bands": {"low": [[1, 2]]}}')
-    with pytest.raises(SpectralMeshError):
+    with pytest.raises(SpectralMeshError, match=r"bad\.json: no codes for band"):
         read_inputs([tmp_path / "bad.json"], model)
+    zeros = {b: [[0.0] * model.code_size(b)] for b in model.bands}
+    (tmp_path / "extra.json").write_text(json.dumps({"format": "spectralmesh-codes", "bands": {**zeros, "mid": [[1.0]]}}))
+    with pytest.raises(SpectralMeshError, match=r"extra\.json: band 'mid' is not a band of the model"):
+        read_inputs([tmp_path / "extra.json"], model)
 
 
 def test_without_prepared_directory(model_g0, tmp_path):

@@ -38,21 +38,8 @@ def read_inputs(paths, model) -> tuple[list[tuple[str, np.ndarray]], list[tuple[
     for p, name in zip(paths, stems):
         suffix = Path(p).suffix.lower()
         if suffix in (".json", ".npz"):
-            c, names = load_codes(p)
-            missing = [b for b in model.bands if b not in c]
-            if missing:
-                raise SpectralMeshError(f"{p}: no codes for band(s) {missing}; the model's bands are {model.bands}")
-            n = {len(np.atleast_2d(c[b])) for b in model.bands}
-            if len(n) != 1:
-                raise SpectralMeshError(f"{p}: the bands hold different numbers of codes")
-            for b in model.bands:
-                arr = np.atleast_2d(np.asarray(c[b], np.float64))
-                if arr.shape[1] != model.code_size(b):
-                    raise SpectralMeshError(f"{p}: band {b!r} codes have {arr.shape[1]} values, the model's "
-                                            f"{model.code_size(b)}")
-                if not np.isfinite(arr).all():
-                    raise SpectralMeshError(f"{p}: band {b!r} holds NaN or Inf")
-            count = n.pop()
+            c, names = load_codes(p, model.code_sizes())  # every band of the model, its lengths, finite
+            count = len(c[model.bands[0]])
             for i in range(count):
                 label = names[i] if names and i < len(names) else (name if count == 1 else f"{name}[{i}]")
                 codes.append((str(label), {b: np.atleast_2d(c[b])[i] for b in model.bands}))

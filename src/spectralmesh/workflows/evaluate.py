@@ -29,6 +29,7 @@ when everything matches, else retrains/rescores and says why. An interrupted tra
 """
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -214,6 +215,7 @@ def evaluate(cfg: EvalConfig) -> dict:
     preset_text = get_preset(cfg.preset, epochs=cfg.epochs, precision=cfg.precision).describe()
     _say(f"preset {preset_text}; k = {cfg.k}; seed {cfg.seed}; variants {', '.join(cfg.variants)}")
     results = {}
+    reused = []
     data_digest = _dataset_digest(cfg.dataset)
     for v in cfg.variants:
         cache = cfg.out / "variants" / f"{v}.json"
@@ -228,6 +230,7 @@ def evaluate(cfg: EvalConfig) -> dict:
             if why is None and (v == "pca64" or Path(doc.get("run", "")).is_dir()):
                 _say(f"{v}: reusing {cache}")
                 results[v] = doc
+                reused.append(v)
                 continue
             _say(f"{v}: {why or 'its model directory is gone'}, recomputing")
         _say(f"{v}: {'fitting' if v == 'pca64' else 'training'} ({LABELS[v]})")
@@ -237,6 +240,17 @@ def evaluate(cfg: EvalConfig) -> dict:
         results[v] = doc
     from .evaluate_report import write_eval_report
 
+    # the applications, figures and report follow from the variants: a rerun in which every variant was
+    # reused, over a finished report of the same variants, reuses them too
+    report_provenance = json.loads(json.dumps({v: results[v]["provenance"] for v in cfg.variants}))
+    if len(reused) == len(cfg.variants) and (cfg.out / "report.md").is_file() and (cfg.out / "results.json").is_file():
+        try:
+            old = read_json(cfg.out / "results.json", "results")
+        except SpectralMeshError:
+            old = {}
+        if old.get("provenance") == report_provenance:
+            _say(f"every variant reused: keeping {cfg.out / 'report.md'} and its figures")
+            return old
     apps = _applications(cfg, results)
     summary = {"dataset": str(cfg.dataset), "preset": preset_text, "epochs": cfg.epochs, "k": cfg.k, "seed": cfg.seed,
                "dr_normalisation": "per channel (ours, dr_norm); per vertex (dr_norm_vertex)",
@@ -246,6 +260,7 @@ def evaluate(cfg: EvalConfig) -> dict:
                                    for s in SPLITS}} for v, d in results.items()}}
     if apps:
         summary["applications"] = {k: v for k, v in apps.items() if k != "figures"}
+    summary["provenance"] = report_provenance
     write_json(cfg.out / "results.json", summary)
     write_eval_report(cfg, results, summary, apps, prepared_of=prepared_dir)
     return summary
