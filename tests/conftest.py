@@ -78,3 +78,21 @@ def model_g1(tiny_models):
     from spectralmesh.apps.model import MeshModel
 
     return MeshModel.load(tiny_models["runs"][1.0])
+
+
+@pytest.fixture(scope="session")
+def three_band(tmp_path_factory, tiny_models):
+    """tiny_models' data prepared as three bands (edges 10, 50: low, mid, high) and the closed-form
+    pca model on it (seconds): what the n-band application and studio tests work on."""
+    from spectralmesh.apps.model import MeshModel
+    from spectralmesh.features import BandSpec
+    from spectralmesh.prepare import prepare
+    from spectralmesh.prepared import load_aligned
+    from spectralmesh.train import train
+
+    root = tmp_path_factory.mktemp("three")
+    prep = prepare(tiny_models["data"], root / "prep", k=50, bands=BandSpec.at_edges([10, 50]),
+                   cache_dir=tiny_models["root"] / "cache", progress=False)
+    train(prep, root / "m", preset="pca", device="cpu", progress=False, log=lambda s: None)
+    return {"root": root, "prep": prep, "model": MeshModel.load(root / "m"), "A": load_aligned(prep, "train")[:2],
+            "data": tiny_models["data"]}

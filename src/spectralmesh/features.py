@@ -49,6 +49,39 @@ class BandSpec:
         return [BandSpec("high", "euclidean_std", k, None), BandSpec("low", "euclidean_std", 0, k)]
 
     @staticmethod
+    def names_for(n: int) -> list[str]:
+        """Names of ``n`` bands in latent order (high first): ``high, low`` for two, ``high, mid,
+        low`` for three, ``high, mid2, mid1, low`` for four (mid1 the lowest of the middle bands)."""
+        if n < 2:
+            raise SpectralMeshError(f"a band split has at least two bands, got {n}")
+        mids = ["mid"] if n == 3 else [f"mid{i}" for i in range(n - 2, 0, -1)]
+        return ["high", *mids, "low"]
+
+    @staticmethod
+    def at_edges(edges: Sequence[int], representations: dict[str, str] | None = None,
+                 default_high: str = "euclidean_std", default_below: str = "euclidean_std") -> list["BandSpec"]:
+        """Bands cut at ascending eigenvector counts ``edges`` (section 8's "more than two bands").
+
+        ``edges = [60, 500]`` gives three bands [0, 60) ``low``, [60, 500) ``mid``, [500, N)
+        ``high`` (eq. 2 with k_1 = 60, k_2 = 500), listed in latent order (high first).
+        ``representations`` maps band names to representation names; a band not named there is
+        ``default_high`` if it is the top band, else ``default_below``. One edge is the two bands
+        of :meth:`default`.
+        """
+        edges = [int(e) for e in edges]
+        if not edges or edges[0] < 1 or any(b <= a for a, b in zip(edges, edges[1:])):
+            raise SpectralMeshError(f"band edges must be ascending positive eigenvector counts, got {edges}")
+        names = BandSpec.names_for(len(edges) + 1)
+        reps = dict(representations or {})
+        unknown = [b for b in reps if b not in names]
+        if unknown:
+            raise SpectralMeshError(f"no band {unknown[0]!r}: {len(names)} bands are {names}")
+        starts = [0, *edges][::-1]  # latent order: the top band first
+        stops = [None, *edges[::-1]]
+        return [BandSpec(n, reps.get(n, default_high if n == "high" else default_below), a, b)
+                for n, a, b in zip(names, starts, stops)]
+
+    @staticmethod
     def single(representation: str) -> list["BandSpec"]:
         """One band holding the whole deformation (baselines, paper Table 3)."""
         return [BandSpec("full", representation, 0, None)]

@@ -264,7 +264,9 @@ def _prepare(dataset, out, k, bands, seed, solver, cache_dir, force, progress, o
             k = min(_recorded_k(meta_path), k_options["k_max"])
             bands = _bands_with_options(bands_at(k))
         if needs_basis and max(b.k_start for b in bands) >= ms.n_vertices:
-            raise SpectralMeshError(f"--k {k}: must be below the vertex count ({ms.n_vertices})")
+            edges = sorted(b.k_start for b in bands if b.k_start > 0)
+            flag = f"--k {k}" if len(edges) == 1 else f"--bands {','.join(map(str, edges))}"
+            raise SpectralMeshError(f"{flag}: must be below the vertex count ({ms.n_vertices})")
 
         prov = provenance_of(ms, split, bands, k, seed, solver, k_choice=k_request)
         if meta_path.is_file():

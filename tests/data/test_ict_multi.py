@@ -287,3 +287,20 @@ def test_detail_energy_share_matches_a_dense_eigendecomposition(ict_root):
     assert np.isclose(tot, float((coef ** 2).sum()), rtol=1e-8)  # Parseval over all eigenvectors
     assert abs(hi / tot - dense_share) < 1e-6
     assert dense_share >= 0.9
+
+
+def test_swap_group_takes_one_factor_group(ict_root):
+    from spectralmesh.data.ict_multi import sample_factors, swap_detail, swap_group
+
+    f = sample_factors(4, seed=2)
+    for g in ("identity", "expression", "detail"):
+        s = swap_group(f, [0, 1], [2, 3], g)
+        assert np.array_equal(s.identity, f.identity[[2, 3]] if g == "identity" else f.identity[[0, 1]])
+        assert np.array_equal(s.expression, f.expression[[2, 3]] if g == "expression" else f.expression[[0, 1]])
+        assert np.array_equal(s.pore_seed, f.pore_seed[[2, 3]] if g == "detail" else f.pore_seed[[0, 1]])
+        same = swap_group(f, [1], [1], g)
+        assert np.array_equal(same.identity, f.identity[[1]]) and np.array_equal(same.expression, f.expression[[1]])
+    d = swap_detail(f, [0], [2])
+    assert np.array_equal(swap_group(f, [0], [2], "detail").detail_latent, d.detail_latent)
+    with pytest.raises(Exception, match="unknown factor group 'pose'"):
+        swap_group(f, [0], [1], "pose")

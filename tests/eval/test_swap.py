@@ -185,3 +185,73 @@ def test_leak_is_a_ratio_of_means():
     s = _leak_summary(leak)
     assert np.isclose(s["leak_high_to_low"], 2.0 / 3.0)  # a mean of per-pair ratios would be 5e11
     assert s["leak_low_to_high"] == 0.0
+
+
+def test_factor_shares_controls():
+    """Joint shares: a change equal to one factor's true change scores 1 there and 0 elsewhere, with
+    nothing unexplained; no change scores 0; a change orthogonal to every factor is all unexplained;
+    a mix of two factors is split between them even where their changes overlap (tau would not)."""
+    from spectralmesh.eval.swap import factor_shares
+
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(2, 50, 3))
+    d = {g: rng.normal(size=(2, 50, 3)) for g in ("identity", "expression", "detail")}
+    d["expression"] = d["expression"] + 0.8 * d["identity"]  # overlapping changes
+    T = {g: A + v for g, v in d.items()}
+    R = rng.normal(size=A.shape)
+    s = factor_shares(R + d["identity"], R, A, T)
+    assert np.allclose(s["identity"], 1) and np.allclose(s["expression"], 0, atol=1e-12)
+    assert np.allclose(s["detail"], 0, atol=1e-12) and np.allclose(s["unexplained"], 0, atol=1e-12)
+    mix = factor_shares(R + 0.3 * d["identity"] + 0.6 * d["expression"], R, A, T)
+    assert np.allclose(mix["identity"], 0.3) and np.allclose(mix["expression"], 0.6)
+    none = factor_shares(R, R, A, T)
+    assert np.allclose(none["identity"], 0) and np.isnan(none["unexplained"]).all()
+    # orthogonal to all three: project a random change off their span
+    D = np.stack([v.reshape(2, -1) for v in d.values()], axis=2)
+    y = rng.normal(size=(2, 150))
+    for i in range(2):
+        q, _ = np.linalg.qr(D[i])
+        y[i] -= q @ (q.T @ y[i])
+    o = factor_shares(R + y.reshape(2, 50, 3), R, A, T)
+    assert np.allclose(o["identity"], 0, atol=1e-10) and np.allclose(o["unexplained"], 1)
+
+
+def test_band_swap_matrix(multi, tmp_path):
+    """Per band and factor: the top band's tau against the detail truth is band_swap_scores' tau;
+    the oracle (true band components) of the low band of k = 30 moves the identity and expression
+    (low-passed to 500 eigenvectors of the neutral head: mostly, not all, below 30), the top band
+    the detail; a three-band model has a row per band."""
+    from spectralmesh.apps.model import MeshModel
+    from spectralmesh.eval.swap import band_swap_matrix, band_swap_scores
+    from spectralmesh.features import BandSpec
+    from spectralmesh.prepare import prepare
+    from spectralmesh.prepared import split_names
+    from spectralmesh.train import train
+
+    names = split_names(multi["prep"], "train")[:3]
+    model = MeshModel.load(multi["runs"][1.0])
+    m = band_swap_matrix(model, multi["data"], names)
+    s = band_swap_scores(model, multi["data"], names)
+    assert m["bands"] == ["high", "low"] and m["groups"] == ["identity", "expression", "detail"] and m["n"] == 3
+    assert m["tau"]["high"]["detail"] == pytest.approx(s["detail_transferred"], rel=1e-9)
+    o = m["oracle_share"]
+    assert o["low"]["identity"] > 0.6 and o["high"]["detail"] > 0.6
+    assert abs(o["high"]["identity"]) < 0.2 and abs(o["low"]["detail"]) < 0.5
+    prep3 = prepare(multi["data"], tmp_path / "p3", k=30, bands=BandSpec.at_edges([10, 30]),
+                    cache_dir=tmp_path / "cache", progress=False)
+    train(prep3, tmp_path / "m3", preset="pca", device="cpu", progress=False, cache_dir=tmp_path / "cache",
+          log=lambda s: None)
+    m3 = band_swap_matrix(MeshModel.load(tmp_path / "m3"), multi["data"], names)
+    assert m3["bands"] == ["high", "mid", "low"] and set(m3["share"]) == set(m3["oracle_share"]) == {"high", "mid", "low"}
+    # the bands sum to the identity (eq. 3) and the shares are linear in the change, so the oracle's
+    # shares over the bands add up to those of the whole change B - A (the sum of the three factors'
+    # changes up to the detail's turn with the normals and each mesh's own alignment: close to 1)
+    from spectralmesh.eval.swap import factor_shares, group_truths, swap_pairs
+
+    model3 = MeshModel.load(tmp_path / "m3")
+    A, B, T = group_truths(multi["data"], swap_pairs(names))
+    Aa, Ba = model3.frame.align(A)[0], model3.frame.align(B)[0]
+    whole = factor_shares(Ba, Aa, Aa, {g: model3.frame.align(t)[0] for g, t in T.items()})
+    for g in m3["groups"]:
+        assert sum(m3["oracle_share"][b][g] for b in m3["bands"]) == pytest.approx(float(np.mean(whole[g])), abs=1e-9)
+        assert float(np.mean(whole[g])) == pytest.approx(1.0, abs=0.05)

@@ -139,6 +139,40 @@ def test_three_bands_forward_backward(hier):
     assert all(p.grad is not None for p in model.parameters())
 
 
+def test_three_band_conditioning_masks_each_other_band(hier):
+    """Section 4.2 for n bands: the mid decoder sees the high and the low code, every element of each
+    zeroed with probability 1 - gamma (independently: the two masks are uncorrelated), its own code
+    never; at inference each other band times gamma. With coarser conditioning the mid decoder sees
+    only the low band (the high channels are 0) and the low decoder sees nothing."""
+    model = _model(hier, BANDS3, gamma=0.7)
+    z = torch.ones(4000, *model.latent_shape)
+    parts = model.split(z)
+    model.train()
+    zin = model.decoder_input("mid", parts, generator=torch.Generator().manual_seed(0))
+    sl = model.latent_slices
+    assert torch.equal(zin[..., sl["mid"]], torch.ones_like(zin[..., sl["mid"]]))
+    hi, lo = zin[..., sl["high"]], zin[..., sl["low"]]
+    assert abs(float(hi.mean()) - 0.7) < 0.01 and abs(float(lo.mean()) - 0.7) < 0.01
+    corr = np.corrcoef(hi[..., 0].flatten().numpy(), lo[..., 0].flatten().numpy())[0, 1]
+    assert abs(corr) < 0.02  # 32,000 pairs: std ~0.006
+    model.eval()
+    ev = model.decoder_input("mid", parts)
+    torch.testing.assert_close(ev[..., sl["high"]], torch.full_like(hi, 0.7))
+    torch.testing.assert_close(ev[..., sl["low"]], torch.full_like(lo, 0.7))
+    from spectralmesh.train.loop import conditioning_map
+
+    torch.manual_seed(0)
+    cfg = ModelConfig(bands=BANDS3, n_vertices=hier.sizes[0], hidden=[4, 8, 8, 8], n_basis=5, gamma=1.0,
+                      vertex_bias=False, condition_on=conditioning_map(
+                          [{"name": "high", "k_start": 9}, {"name": "mid", "k_start": 3}, {"name": "low", "k_start": 0}],
+                          "coarser"))
+    coarse = SpectralMeshVAE(cfg, hier).eval()
+    zc = coarse.decoder_input("mid", coarse.split(torch.ones(2, *coarse.latent_shape)))
+    assert float(zc[..., sl["high"]].abs().sum()) == 0 and torch.equal(zc[..., sl["low"]], torch.ones_like(zc[..., sl["low"]]))
+    zl = coarse.decoder_input("low", coarse.split(torch.ones(2, *coarse.latent_shape)))
+    assert float(zl[..., sl["high"]].abs().sum()) == 0 and float(zl[..., sl["mid"]].abs().sum()) == 0
+
+
 def test_one_band_is_a_plain_vae(hier):
     model = _model(hier, [BandSpec("full", "euclidean_std", 3, 8)], gamma=0.3)
     assert model.latent_shape == (8, 8)  # Z = 64

@@ -42,6 +42,10 @@ FAST = [
      "evaluate runs/multi300 --preset tiny --epochs 1 --k 30 --variants ours,pca64 --out runs/eval"),
     ("evaluate runs/multi300 --preset quick --table 2 --out runs/eval2",
      "evaluate runs/multi300 --preset tiny --epochs 1 --k 30 --table 2 --variants feastnet --out runs/eval2"),
+    ("--k auto --out runs/prep_auto", "--k auto --k-max 30 --k-energy 0.9 --out runs/prep_auto"),
+    ("--bands 60,500 --out runs/prep3", "--bands 10,30 --out runs/prep3"),
+    ("--ks 100,250,500,1000 --out", "--ks 10,30 --preset pca --no-reference --out"),
+    ("--bands 500 60,500 --out", "--bands 30 10,30 --preset pca --no-reference --out"),
     ("--k 500", "--k 30"),
     ("--preset quick", "--preset tiny --epochs 1"),
     ("--preset paper", "--preset tiny --epochs 1"),
@@ -55,7 +59,7 @@ FAST = [
     ("runs/demo/model_gamma1", "runs/m1"),  # the demo's model: `make demo` is not run here
 ]
 #: settings that must not survive the substitution
-REALISTIC = ["--k 500", "--preset quick", "--preset paper", "--nproc 4", "--n 300", "--n 150", "host0"]
+REALISTIC = ["--ks 100,", "60,500", "--k 500", "--preset quick", "--preset paper", "--nproc 4", "--n 300", "--n 150", "host0"]
 #: the make targets of the README, and whether this test runs them
 MAKE_TARGETS = {"demo": False, "test": False, "bench-quick": True}
 

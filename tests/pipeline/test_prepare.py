@@ -113,3 +113,36 @@ def test_default_bands_are_both_standardised_euclidean(tmp_path, ict_dataset20):
     meta = json.loads((out / "prepared.json").read_text())
     assert [(b["name"], b["representation"], b["channels"]) for b in meta["bands"]] == [
         ("high", "euclidean_std", 3), ("low", "euclidean_std", 3)]
+
+
+def test_band_names_and_edges():
+    assert BandSpec.names_for(2) == ["high", "low"] and BandSpec.names_for(3) == ["high", "mid", "low"]
+    assert BandSpec.names_for(5) == ["high", "mid3", "mid2", "mid1", "low"]
+    b = BandSpec.at_edges([60, 500], {"high": "dr_norm"})
+    assert [(x.name, x.representation, x.k_start, x.k_stop) for x in b] == [
+        ("high", "dr_norm", 500, None), ("mid", "euclidean_std", 60, 500), ("low", "euclidean_std", 0, 60)]
+    assert BandSpec.at_edges([500]) == BandSpec.default(500)
+    for bad in ([], [500, 60], [0, 5], [5, 5]):
+        with pytest.raises(Exception, match="ascending"):
+            BandSpec.at_edges(bad)
+    with pytest.raises(Exception, match="no band 'mid'"):
+        BandSpec.at_edges([500], {"mid": "euclidean"})
+
+
+def test_three_bands_prepared_and_round_trip(ict_dataset20, tmp_path):
+    """``prepare --bands 20,100``: three bands whose features decode back to the aligned meshes
+    (eq. 3: the three band meshes assemble to the input), each band's energy its own eigenvectors'."""
+    from spectralmesh.cli import main
+
+    out = tmp_path / "p3"
+    assert main(["prepare", str(ict_dataset20), "--bands", "20,100", "--band-repr", "mid=euclidean",
+                 "--out", str(out), "--quiet"]) == 0
+    meta = load_prepared_meta(out)
+    assert [(b["name"], b["representation"], b["k_start"], b["k_stop"]) for b in meta["bands"]] == [
+        ("high", "euclidean_std", 100, None), ("mid", "euclidean", 20, 100), ("low", "euclidean_std", 0, 20)]
+    pipe = FeaturePipeline.load(out)
+    A = load_aligned(out, "test")
+    assert np.abs(pipe.decode(pipe.encode(A)) - A).max() < 1e-6
+    parts = pipe.split(A)
+    coef = pipe.basis.U.T @ (pipe.basis.mass[:, None] * (parts["mid"][0] - pipe.mean))
+    assert np.abs(coef[:20]).max() < 1e-8 * np.abs(coef[20:100]).max()  # mid holds eigenvectors 20..99 only

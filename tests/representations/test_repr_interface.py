@@ -50,9 +50,15 @@ def test_register_new_representation(data):
         def physical_affine(self):
             return np.full((1, 3), 0.5), np.zeros((1, 3))
 
-    rep = get_representation("test_double").fit(P, V, F)
-    np.testing.assert_array_equal(rep.decode(rep.encode(P)), P)
-    assert "test_double" in available_representations()
+    try:
+        rep = get_representation("test_double").fit(P, V, F)
+        np.testing.assert_array_equal(rep.decode(rep.encode(P)), P)
+        assert "test_double" in available_representations()
+    finally:  # a registry is process-wide: later tests list the representations
+        from spectralmesh.representations.base import REPRESENTATIONS
+
+        REPRESENTATIONS.unregister("test_double")
+    assert "test_double" not in available_representations()
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -10,7 +10,8 @@ import pytest
 
 @pytest.fixture(scope="session")
 def good(tmp_path_factory, ict_root):
-    """{"data": 8 ICT heads (+ manifest, split), "prep": prepared (k = 30), "model": tiny model (1 epoch)}."""
+    """{"data": 8 ICT heads (+ manifest, split), "prep": prepared (k = 30), "model": tiny model (1 epoch),
+    "prep3"/"model3": three bands (edges 10, 30) and their pca model}."""
     from spectralmesh.data.ict_dataset import build_ict_dataset
     from spectralmesh.prepare import prepare
     from spectralmesh.train import train
@@ -22,7 +23,12 @@ def good(tmp_path_factory, ict_root):
     model = root / "model"
     train(prep, model, preset="tiny", epochs=1, seed=0, device="cpu", progress=False, cache_dir=cache,
           log=lambda s: None)
-    return {"data": data, "prep": prep, "model": model, "cache": cache}
+    from spectralmesh.features import BandSpec
+
+    prep3 = prepare(data, root / "prep3", k=30, bands=BandSpec.at_edges([10, 30]), cache_dir=cache, progress=False)
+    model3 = root / "model3"  # three bands (issue 22), the closed-form pca preset: seconds
+    train(prep3, model3, preset="pca", seed=0, device="cpu", progress=False, cache_dir=cache, log=lambda s: None)
+    return {"data": data, "prep": prep, "model": model, "cache": cache, "prep3": prep3, "model3": model3}
 
 
 class World:

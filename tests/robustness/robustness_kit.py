@@ -98,9 +98,11 @@ def _said(err: str, out: str, rc: int) -> str:
 
 
 def normalise(text: str, w) -> str:
-    """What a case said, with its scratch folder as W, the good set as G, PIDs as N, cut at 150 chars."""
+    """What a case said, with its scratch folder as W, the good set as G, PIDs as N, wall times as
+    T, cut at 150 chars."""
     text = text.replace(str(w.root), "W").replace(str(Path(w.good["data"]).parent), "G")
     text = re.sub(r"PID \d+", "PID N", text)
+    text = re.sub(r"\bin \d+(\.\d+)? s\b", "in T s", text)  # wall times
     text = text.replace("|", "\\|")
     return text[:150]
 

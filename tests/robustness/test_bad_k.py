@@ -85,6 +85,37 @@ def prepare_k_auto_energy(w):
 
 
 @case
+def prepare_k_steps_for_knee(w):
+    return Case(_prepare(w, "--k", "auto", "--k-criterion", "knee", "--k-steps", "3"),
+                says=("--k-steps", "not an option of --k-criterion knee"), out=w.root / "p")
+
+
+@case
+def prepare_k_preset_unknown(w):
+    return Case(_prepare(w, "--k", "auto", "--k-criterion", "validated", "--k-preset", "nope"),
+                says=("--k-preset 'nope'", "unknown preset"), out=w.root / "p")
+
+
+@case
+def prepare_k_sweep_above_k_max(w):
+    return Case(_prepare(w, "--k", "auto", "--k-criterion", "validated", "--k-sweep", "5,3000", "--k-max", "20"),
+                says=("--k-sweep", "3000", "--k-max 20"), out=w.root / "p")
+
+
+@case
+def prepare_k_validated_sweep(w):
+    out = w.root / "p"
+
+    def check():
+        ch = json.loads((out / "prepared.json").read_text())["k_choice"]
+        assert ch["criterion"] == "validated" and ch["options"]["sweep"] == [5, 10] and ch["k"] in (5, 10)
+        assert ch["options"]["preset"] == "pca"
+
+    return Case(_prepare(w, "--k", "auto", "--k-criterion", "validated", "--k-sweep", "5,10", "--k-preset", "pca"),
+                rc=0, out=out, check=check)
+
+
+@case
 def spectrum_folder_with_dataset(w):
     return Case(["spectrum", str(w.good["prep"]), "--dataset", str(w.good["data"]), "--out", str(w.root / "s")],
                 says=(str(w.good["prep"]), "given alone"), out=w.root / "s")

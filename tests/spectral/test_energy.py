@@ -76,3 +76,13 @@ def test_spectrum_command(tmp_path, ellipsoid, capsys):
     assert main(["spectrum", *files, "--k", "10", "--out", str(tmp_path / "out3")]) == 0
     other = write_mesh(tmp_path / "other.obj", *icosphere(1))
     assert main(["spectrum", str(mesh), str(other), "--k", "10", "--out", str(tmp_path / "o4")]) == 2
+
+
+def test_spectrum_of_a_three_band_folder_marks_every_edge(three_band, tmp_path):
+    """``spectrum PREPARED`` of a three-band directory: both edges (10, 50) in the summary and the
+    energy at each read from the same curve."""
+    from spectralmesh.spectral.energy import spectrum_folder
+
+    s = spectrum_folder(three_band["prep"], tmp_path / "s")
+    assert s["band_edges"] == [10, 50] and s["k_chosen"] == 50 and (tmp_path / "s" / "energy.png").is_file()
+    assert 0 < s["energy"][9] < s["energy"][49] <= 1

@@ -135,3 +135,4 @@ def test_options_are_checked():
         get_k_criterion("knee").options({"energy": 0.9}, 642)
     with pytest.raises(SpectralMeshError, match=r"--k-criterion 'nope': unknown k criterion \(choose from .*energy"):
         get_k_criterion("nope")
+

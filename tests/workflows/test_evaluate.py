@@ -9,11 +9,15 @@ def test_evaluate_tiny_on_12_heads(tmp_path, ict_root):
     from spectralmesh.data.ict_dataset import build_ict_dataset
 
     data = build_ict_dataset(tmp_path / "data", n=12, seed=2, n_modes=40, src=ict_root, progress=False)
-    cfg = EvalConfig(dataset=data, out=tmp_path / "eval", preset="tiny", epochs=1, k=50, device="cpu", progress=False)
+    # the default variants but those the next tests train (ours_g04, spectral_pca: the multi-frequency
+    # test; euclidean: Table 2), to keep CI short: every default variant runs in this file
+    variants = tuple(v for v in DEFAULT_VARIANTS if v not in ("ours_g04", "spectral_pca", "euclidean"))
+    cfg = EvalConfig(dataset=data, out=tmp_path / "eval", preset="tiny", epochs=1, k=50, device="cpu", progress=False,
+                     variants=variants, figure_steps=3)
     summary = evaluate(cfg)
     doc = json.loads((tmp_path / "eval" / "results.json").read_text())
     assert doc == json.loads(json.dumps(summary))
-    assert set(doc["variants"]) == set(DEFAULT_VARIANTS) and "ours_g04" in DEFAULT_VARIANTS
+    assert set(doc["variants"]) == set(variants) and "ours_g04" in DEFAULT_VARIANTS
     for v, d in doc["variants"].items():
         for split in ("train", "val", "test"):
             assert d[split]["n"] >= 1
@@ -34,7 +38,7 @@ def test_evaluate_on_a_multi_frequency_set_reports_swaps_and_figures(tmp_path, i
 
     data = build_ict_multi_dataset(tmp_path / "data", n=10, seed=1, src=ict_root, progress=False)
     cfg = EvalConfig(dataset=data, out=tmp_path / "eval", preset="tiny", epochs=1, k=30, device="cpu",
-                     variants=("ours", "ours_g04", "ours_hv", "spectral_pca", "pca64"), progress=False)
+                     variants=("ours", "ours_g04", "ours_hv", "spectral_pca", "pca64"), progress=False, figure_steps=3)
     summary = evaluate(cfg)
     apps = summary["applications"]
     assert set(apps["band_swap"]) == {"ours γ=1", "ours γ=0.4", "ours γ=1, high per vertex", "spectral PCA"}
@@ -63,10 +67,12 @@ def test_evaluate_table2_architectures(tmp_path, ict_root):
     from spectralmesh.workflows.evaluate import TABLE2_VARIANTS
 
     data = build_ict_dataset(tmp_path / "data", n=10, seed=2, n_modes=20, src=ict_root, progress=False)
+    # the four other architectures; "ours" (and its figures) runs in the tests above, to keep CI short
+    variants = tuple(v for v in TABLE2_VARIANTS if v != "ours")
     cfg = EvalConfig(dataset=data, out=tmp_path / "eval", preset="tiny", epochs=1, k=30, device="cpu",
-                     variants=TABLE2_VARIANTS, progress=False)
+                     variants=variants, progress=False)
     summary = evaluate(cfg)
-    assert set(summary["variants"]) == set(TABLE2_VARIANTS)
+    assert set(summary["variants"]) == set(variants) and len(variants) == 4
     report = (tmp_path / "eval" / "report.md").read_text()
     assert "Table 2: architectures" in report and "FeaStNet" in report and "spiralnet" in report
     doc = json.loads((tmp_path / "eval" / "variants" / "feastnet.json").read_text())

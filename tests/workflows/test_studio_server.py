@@ -135,3 +135,28 @@ def test_loopback_default_and_warning_for_other_hosts(model_g0, tmp_path, monkey
     cli_studio.register(p.add_subparsers())
     args = p.parse_args(["studio", "--model", "RUN"])
     assert args.host == "127.0.0.1" and args.port == 8080 and args.out == "studio_exports"
+
+
+def test_three_band_studio_has_a_group_and_a_blend_weight_per_band(three_band, tmp_path, caplog):
+    """The page of a three-band model: a slider group per band, and the middle band's blend weight
+    moves its code to B's (over the websocket, as the page sends it); a bad weight is ignored."""
+    from spectralmesh.workflows.studio import Studio
+    from spectralmesh.workflows.studio_state import StudioState
+
+    st = StudioState(three_band["model"], prepared=three_band["prep"], out=tmp_path / "exports", n_directions=2)
+    s = Studio(st, port=0)
+    try:
+        assert s.wait_rendered(0, timeout=60)
+        assert set(s.sliders) == {"high", "mid", "low"} and set(s.mid_sliders) == {"mid"}
+        page = PageClient(s.port)
+        assert _wait(lambda: page.frames > 0)
+        b_codes = st._entry_codes(st.library[st.blend_b])
+        with caplog.at_level(logging.WARNING, logger="spectralmesh.studio"):
+            page.update(s.mid_sliders["mid"]._impl.uuid, 1.5)
+            assert _wait(lambda: any("mid weight" in r.getMessage() for r in caplog.records), 20)
+            page.update(s.mid_sliders["mid"]._impl.uuid, 1.0)
+            assert _wait(lambda: st.mid_weights["mid"] == 1.0 and np.array_equal(st.codes["mid"], b_codes["mid"]), 20)
+        assert not np.array_equal(st.codes["low"], b_codes["low"])  # the low band stays A's
+        page.close()
+    finally:
+        s.stop()

@@ -118,6 +118,31 @@ def test_blend_eq10_transfer_and_vertex_lerp_eq11(state_g0):
     np.testing.assert_array_equal(f["high"], _features(st.model, st.library["train:2"].codes)["high"])
 
 
+def test_three_band_blend_has_a_weight_per_middle_band(three_band, tmp_path):
+    """A three-band model: one slider group per band (directions of every band); alpha weights the top
+    band, beta the lowest, the middle band its own weight; transfer takes only the top band."""
+    st = StudioState(three_band["model"], prepared=three_band["prep"], out=tmp_path / "exports", n_directions=3)
+    assert st.bands == ["high", "mid", "low"] and set(st.directions) == {"high", "mid", "low"}
+    assert st.mid_weights == {"mid": 0.0} and (st.low_band, st.high_band) == ("low", "high")
+    ca, cb = st.library["train:1"].codes, st.library["train:2"].codes
+    assert st.set_blend(a="train:1", b="train:2", alpha=0.0, beta=0.0, weights={"mid": 1.0})
+    np.testing.assert_array_equal(st.codes["mid"], cb["mid"])
+    np.testing.assert_array_equal(st.codes["low"], ca["low"])
+    np.testing.assert_array_equal(st.codes["high"], ca["high"])
+    assert st.set_blend(alpha=0.5)  # keeps the mid weight
+    np.testing.assert_array_equal(st.codes["mid"], cb["mid"])
+    np.testing.assert_allclose(st.codes["high"], 0.5 * (ca["high"] + cb["high"]), atol=1e-12)
+    for bad in ({"low": 0.5}, {"nope": 0.5}, {"mid": 1.5}, {"mid": float("nan")}, ["mid"], {"mid": "1"}):
+        before = {b: v.copy() for b, v in st.codes.items()}
+        assert not st.set_blend(weights=bad)
+        assert all(np.array_equal(before[b], st.codes[b]) for b in st.bands) and st.mid_weights == {"mid": 1.0}
+    assert st.transfer()
+    assert st.mid_weights == {"mid": 0.0}
+    np.testing.assert_array_equal(st.codes["mid"], ca["mid"])
+    np.testing.assert_array_equal(st.codes["high"], cb["high"])
+    assert st.pick("train:3") and st.mid_weights == {"mid": 0.0}
+
+
 BAD_NUMBERS = [float("nan"), float("inf"), -float("inf"), 1e308, SLIDER_RANGE + 0.01, "1.0", None, True, [],
                {"v": 1}, "x" * 1_000_000, object(), np.array([1.0, 2.0])]
 BAD_IDS = ["nope", "", None, 3, 1.5, float("nan"), ["train:0"], "train:0" * 1000, "x" * 1_000_000, "../../etc"]

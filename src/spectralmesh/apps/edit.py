@@ -43,7 +43,7 @@ def edit_codes(model: MeshModel, codes: dict[str, np.ndarray], band: str, set_di
     from .sample import draw_band
 
     if band not in model.bands:
-        raise SpectralMeshError(f"unknown band {band!r}; model bands are {model.bands}")
+        raise SpectralMeshError(f"--band {band!r}: the model has no such band; its bands are {', '.join(model.bands)}")
     if n < 1:
         raise SpectralMeshError(f"--n {n}: need at least one edit")
     d = model.code_size(band)

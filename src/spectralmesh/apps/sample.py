@@ -36,7 +36,7 @@ def sample_codes(model: MeshModel, n: int, seed: int = 0, band: str | None = Non
         raise SpectralMeshError(f"--n {n}: need at least one sample")
     rng = np.random.default_rng(seed)
     if band is not None and band not in model.bands:
-        raise SpectralMeshError(f"unknown band {band!r}; model bands are {model.bands}")
+        raise SpectralMeshError(f"--band {band!r}: the model has no such band; its bands are {', '.join(model.bands)}")
     out = {}
     for b in model.bands:
         d = model.code_size(b)

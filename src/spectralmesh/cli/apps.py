@@ -152,10 +152,36 @@ def _decode(args) -> int:
     return 0
 
 
+def _blend(args, model) -> int:
+    """``interpolate --weights``: one mesh per weight set (eq. 10, a weight per band)."""
+    from ..apps.interpolate import blend, check_weights
+
+    sets = [check_weights(model, w) for w in args.weights]  # refused before any mesh is read
+    P, names = _read_meshes([args.a, args.b], model)
+    A, pose = _align(model, P, names, args.align)
+    out = _outdir(args)
+    from ..io.files import unique_names
+
+    out_names = unique_names(["interp_" + "_".join(f"{b}{w[b]:.2f}" for b in model.bands) for w in sets])
+    out.check([f"{x}.{args.format}" for x in out_names])
+    M = blend(model, A[0], A[1], sets)
+    meshes, words = _to_frame(model, M, args.frame, pose.take(np.zeros(len(M), int)))
+    out.mkdir()
+    _write_all(out, out_names, meshes, model.faces, args.format)
+    frame_words = f"{names[0]}'s units and pose" if args.frame == "input" else words
+    print(f"wrote {len(M)} eq. 10 meshes, per band the weight of {names[1]}'s code "
+          f"({'; '.join(', '.join(f'{b} {w[b]:g}' for b in model.bands) for w in sets)}; {frame_words}) to {out.path}")
+    return 0
+
+
 def _interpolate(args) -> int:
     from ..apps.interpolate import interpolation_grid, vertex_interpolation
 
     model = _load(args)
+    if args.weights:
+        if args.render:
+            raise SpectralMeshError("--render: draws the alpha x beta grid, not --weights meshes")
+        return _blend(args, model)
     P, names = _read_meshes([args.a, args.b], model)
     A, pose = _align(model, P, names, args.align)
     out = _outdir(args)
@@ -182,7 +208,10 @@ def _interpolate(args) -> int:
         figure_interpolation_grid([list(r) for r in grid], model.faces, alphas, betas, framing=fr,
                                   path=out.path / "grid.png", title=f"eq. 10 grid: {names[0]} -> {names[1]}")
     frame_words = f"{names[0]}'s units and pose" if args.frame == "input" else words
-    print(f"wrote {args.steps}x{args.steps} eq. 10 grid and {args.steps} eq. 11 meshes ({frame_words}) to {out.path}")
+    held = [b for b in model.bands if b not in ("high", "low")]
+    note = f"; {', '.join(held)} kept at {names[0]}'s code (--weights for a weight per band)" if held else ""
+    print(f"wrote {args.steps}x{args.steps} eq. 10 grid and {args.steps} eq. 11 meshes ({frame_words}{note}) "
+          f"to {out.path}")
     return 0
 
 
@@ -246,15 +275,34 @@ def _transfer(args) -> int:
     out = _outdir(args)
     out_names = [f"{a}_with_{b}_detail" for a, b in zip(names, dnames)]
     out.check([f"{x}.{args.format}" for x in out_names])
+    from ..apps.transfer import check_transfer_bands
+
+    bands = check_transfer_bands(model, args.bands)  # refused before any mesh is aligned
     A, pose = _align(model, P, names, args.align)
     B, _ = _align(model, D, dnames, args.align)
-    S = transfer(model, A, B)
+    S = transfer(model, A, B, bands)
     meshes, words = _to_frame(model, S, args.frame, pose)
     out.mkdir()
     _write_all(out, out_names, meshes, model.faces, args.format)
-    print(f"wrote {len(S)} meshes: low band of --shape, high band of --detail (gamma {model.gamma:g}; {words}) "
-          f"to {out.path}")
+    kept = [b for b in model.bands if b not in bands]
+    print(f"wrote {len(S)} meshes: {', '.join(kept)} band{'s' * (len(kept) > 1)} of --shape, {', '.join(bands)} "
+          f"band{'s' * (len(bands) > 1)} of --detail (gamma {model.gamma:g}; {words}) to {out.path}")
     return 0
+
+
+def band_list(text: str) -> list[str]:
+    """``--bands``: band names, comma separated."""
+    names = [t.strip() for t in text.split(",")]
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"must be band names separated by commas, got {text!r}")
+    return names
+
+
+def band_weights(text: str) -> dict[str, float]:
+    """``--weights``: ``BAND=W`` pairs, comma separated, each W in [0, 1] (eq. 10)."""
+    from .options import name_value_pairs, unit_float
+
+    return name_value_pairs(text, unit_float, "WEIGHT")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -297,6 +345,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("b")
     p.add_argument("--steps", type=at_least_two, default=5)
     p.add_argument("--render", action="store_true", help="also render the grid to grid.png")
+    p.add_argument("--weights", type=band_weights, action="append", default=None, metavar="BAND=W,...",
+                   help="instead of the grid: one mesh with these per-band weights of B's code (eq. 10 with a "
+                        "weight per band; bands not named keep A's code), e.g. low=0,mid=0.5,high=1; repeat for more")
     p.set_defaults(func=_interpolate)
 
     p = sub.add_parser("edit", help="change one band's latent code while the other stays")
@@ -317,6 +368,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     align_opt(p)
     p.add_argument("--shape", nargs="+", required=True, help="mesh(es) whose overall shape (low band) is kept")
     p.add_argument("--detail", nargs="+", required=True, help="mesh(es) whose fine detail (high band) is taken")
+    p.add_argument("--bands", type=band_list, default=None, metavar="NAMES",
+                   help="the bands taken from --detail, comma separated (default: the top band, high); e.g. mid,high "
+                        "for a three-band model")
     p.set_defaults(func=_transfer)
 
     p = sub.add_parser("sample", help="new meshes: codes from the training codes' Gaussian (or N(0, I))")

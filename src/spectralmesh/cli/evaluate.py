@@ -1,4 +1,6 @@
-"""``spectralmesh evaluate DATASET --preset quick --out DIR``: Tables 3-4 and Figure 3 on one dataset."""
+"""``spectralmesh evaluate DATASET --preset quick --out DIR``: Tables 3-4 and Figure 3 on one dataset;
+``--ks 100,250,500,1000`` / ``--bands 500 60,500``: quality against the band partition
+(:mod:`spectralmesh.workflows.band_study`)."""
 from __future__ import annotations
 
 import argparse
@@ -7,8 +9,43 @@ from pathlib import Path
 from .options import add_overwrite, nonneg_int, positive_int
 
 
+def _band_study(args) -> int:
+    from ..errors import SpectralMeshError
+    from ..workflows.band_study import BandStudyConfig, band_study
+
+    if args.ks is not None and args.bands is not None:
+        raise SpectralMeshError("--ks: give --ks (two-band sets) or --bands (band sets), not both")
+    for flag, given in (("--variants", args.variants), ("--table", args.table != 3), ("--k", args.k is not None)):
+        if given:
+            raise SpectralMeshError(f"{flag}: not with {'--ks' if args.ks is not None else '--bands'} "
+                                    "(the band study trains one model per band set)")
+    sets = [[k] for k in args.ks] if args.ks is not None else args.bands
+    cfg = BandStudyConfig(dataset=Path(args.dataset), out=Path(args.out), band_sets=sets, preset=args.preset,
+                          epochs=args.epochs, seed=args.seed, device=args.device, precision=args.precision,
+                          threads=args.threads, progress=not args.quiet, overwrite=args.overwrite,
+                          reference=not args.no_reference, latent_channels=args.latent_channels)
+    summary = band_study(cfg)
+    for r in summary["rows"]:
+        t = r["test"]
+        tau = "" if r.get("tau_detail") is None else f"  tau(high->detail) {r['tau_detail']:.3f}"
+        print(f"{r['preset']:<6} {','.join(map(str, r['band_set'])):<10} ({', '.join(r['bands'])}): test L1 "
+              f"{t['l1_x1e3']:.3f}e-3  DAME* {t['dame_x1e2']:.3f}e-2{tau}")
+    print(f"wrote {cfg.out / 'results.json'} and {cfg.out / 'report.md'}"
+          + (f" and {', '.join(summary['figures'])}" if summary["figures"] else ""))
+    return 0
+
+
 def _evaluate(args) -> int:
     from ..workflows.evaluate import DEFAULT_VARIANTS, EvalConfig, evaluate
+
+    if args.ks is not None or args.bands is not None:
+        return _band_study(args)
+    for flag, given in (("--no-reference", args.no_reference), ("--latent-channels", args.latent_channels)):
+        if given:
+            from ..errors import SpectralMeshError
+
+            raise SpectralMeshError(f"{flag}: only with --ks or --bands")
+    args.k = 500 if args.k is None else args.k
 
     from ..workflows.evaluate import TABLE2_VARIANTS
 
@@ -39,7 +76,20 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p.add_argument("--preset", default="quick", choices=sorted(PRESETS))
     p.add_argument("--epochs", type=nonneg_int, default=None, help="override the preset's epochs")
-    p.add_argument("--k", type=positive_int, default=500)
+    p.add_argument("--k", type=positive_int, default=None, help="the band cut of the two-band variants (default 500)")
+    from .prepare import band_edges
+
+    p.add_argument("--ks", type=band_edges, default=None, metavar="K1,K2,...",
+                   help="quality against k: one two-band model per k (e.g. 100,250,500,1000), scored on the test "
+                        "split (L1, DAME*, and on an ict-multi set the band swaps); table, report and k_sweep.png")
+    p.add_argument("--bands", type=band_edges, nargs="+", default=None, metavar="EDGES",
+                   help="compare band partitions: one model per set of edges, e.g. --bands 500 60,500 (two bands "
+                        "against three)")
+    p.add_argument("--latent-channels", type=positive_int, default=None, metavar="C",
+                   help="with --ks/--bands: code channels per band (default 4): e.g. two bands at 6 against three "
+                        "at 4 holds the code size fixed")
+    p.add_argument("--no-reference", action="store_true",
+                   help="with --ks/--bands: skip the closed-form pca model fitted beside each network")
     p.add_argument("--seed", type=nonneg_int, default=0)
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"])
     p.add_argument("--variants", default=None,

@@ -84,3 +84,21 @@ def add_threads(p: argparse.ArgumentParser, default=None) -> None:
 
 def warn(msg: str) -> None:
     print(f"spectralmesh: warning: {msg}", file=sys.stderr)
+
+
+def name_value_pairs(text: str, convert, value_word: str) -> dict:
+    """``NAME=VALUE`` pairs separated by commas (``--band-repr``, ``--weights``): a dict of
+    ``convert(VALUE)`` per name; a malformed pair, an empty part or a name given twice is an
+    argparse error (one line naming the option)."""
+    out: dict = {}
+    for item in (t.strip() for t in text.split(",")):
+        name, eq, value = (x.strip() for x in item.partition("="))
+        if not eq or not name or not value:
+            raise argparse.ArgumentTypeError(f"must be NAME={value_word} pairs separated by commas, got {item!r}")
+        if name in out:
+            raise argparse.ArgumentTypeError(f"band {name!r} named twice")
+        try:
+            out[name] = convert(value)
+        except argparse.ArgumentTypeError as e:
+            raise argparse.ArgumentTypeError(f"{name}: {e}") from None
+    return out

@@ -54,6 +54,9 @@ def run(args: argparse.Namespace) -> int:
         line = (s.get("k_choice") or {}).get("line")
         print(f"wrote {s['energy_png']}: k = {s['k_chosen']} ({s['chosen_by']}) marked, "
               f"E(k) = {s['energy_at_chosen']:.4%}" + (f"; {line}" if line else ""))
+        if len(s.get("band_edges", [])) > 1:
+            print(f"band edges {', '.join(map(str, s['band_edges']))} marked: E = "
+                  + ", ".join(f"{s['energy'][e - 1]:.4%}" for e in s["band_edges"]))
         print(f"wrote {s['eigenvalues_png']}")
         if s.get("note"):
             print(f"note: {s['note']}")

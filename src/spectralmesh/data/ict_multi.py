@@ -382,6 +382,32 @@ def swap_detail(factors: MultiFactors, a_idx, b_idx) -> MultiFactors:
     return mix_factors(factors.subset(a), factors.subset(b))
 
 
+#: the factor groups a band swap can be scored against (:func:`swap_group`)
+FACTOR_GROUPS = ("identity", "expression", "detail")
+
+
+def swap_group(factors: MultiFactors, a_idx, b_idx, group: str) -> MultiFactors:
+    """Factors of meshes ``a_idx`` with one factor group taken from ``b_idx``.
+
+    ``group``: ``identity`` (the ICT identity weights w of G2), ``expression`` (the weights e of
+    G2) or ``detail`` (every wrinkle and pore factor of G3, as :func:`swap_detail`). The ground
+    truth of "A with B's <group>" is ``synthesize(swap_group(f, a, b, group))``; with a == b it is
+    mesh a itself.
+    """
+    if group not in FACTOR_GROUPS:
+        raise SpectralMeshError(f"unknown factor group {group!r}; choose from {', '.join(FACTOR_GROUPS)}")
+    if group == "detail":
+        return swap_detail(factors, a_idx, b_idx)
+    A = factors.subset(np.atleast_1d(np.asarray(a_idx, dtype=np.int64)))
+    B = factors.subset(np.atleast_1d(np.asarray(b_idx, dtype=np.int64)))
+    if A.n != B.n:
+        raise SpectralMeshError(f"swap_group: {A.n} meshes but {B.n} donors")
+    identity = B.identity if group == "identity" else A.identity
+    expression = B.expression if group == "expression" else A.expression
+    return MultiFactors(identity, expression, A.expression_names, A.detail_latent, A.families, A.pore_seed,
+                        A.pore_amplitude, A.age_direction, A.rho, None, A.shape_k)
+
+
 def shape_only(factors: MultiFactors) -> MultiFactors:
     """The same factors with every wrinkle and pore amplitude zero: ``synthesize`` gives S_b (G2)."""
     fams = {f: {**p, "amplitude": np.zeros_like(p["amplitude"])} for f, p in factors.families.items()}

@@ -52,23 +52,10 @@ def swap_pairs(names: list[str], n_pairs: int | None = None) -> list[tuple[str, 
 
 
 def swap_truth(dataset: str | Path, pairs: list[tuple[str, str]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(A, B, T) in input units for ``pairs`` of mesh names of an ict-multi folder."""
-    from ..data.ict_multi import load_factors, read_manifest, swap_detail, synthesize
-
-    dataset = Path(dataset)
-    man = read_manifest(dataset)
-    factors = load_factors(dataset)
-    index = {Path(m).stem: i for i, m in enumerate(man["meshes"])}
-    missing = [n for p in pairs for n in p if n not in index]
-    if missing:
-        raise SpectralMeshError(f"{dataset}/manifest.json: no factors for mesh {missing[0]!r}")
-    a = np.array([index[p[0]] for p in pairs])
-    b = np.array([index[p[1]] for p in pairs])
-    region = man.get("region", "head")
-    A, _ = synthesize(factors.subset(a), region=region)
-    B, _ = synthesize(factors.subset(b), region=region)
-    T, _ = synthesize(swap_detail(factors, a, b), region=region)
-    return A, B, T
+    """(A, B, T) in input units for ``pairs`` of mesh names of an ict-multi folder: T is A with
+    B's detail (:func:`group_truths` of the detail group)."""
+    A, B, T = group_truths(dataset, pairs, groups=("detail",))
+    return A, B, T["detail"]
 
 
 def detail_transferred(S: np.ndarray, R_A: np.ndarray, A: np.ndarray, T: np.ndarray) -> np.ndarray:
@@ -125,3 +112,87 @@ def band_swap_scores(model, dataset: str | Path, names: list[str], n_pairs: int 
             **_leak_summary(leak),
             "detail_transferred_per_pair": [None if not np.isfinite(t) else float(t) for t in tau],
             "per_pair_swap_l1_x1e3": swap["per_mesh_l1_x1e3"]}
+
+
+def group_truths(dataset: str | Path, pairs: list[tuple[str, str]], groups=None) -> tuple[np.ndarray, np.ndarray, dict]:
+    """(A, B, {group: T_group}) in input units: T_group is A with B's factor group (identity,
+    expression or detail) for ``pairs`` of mesh names of an ict-multi folder."""
+    from ..data.ict_multi import FACTOR_GROUPS, load_factors, read_manifest, swap_group, synthesize
+
+    dataset = Path(dataset)
+    man = read_manifest(dataset)
+    factors = load_factors(dataset)
+    index = {Path(m).stem: i for i, m in enumerate(man["meshes"])}
+    missing = [n for p in pairs for n in p if n not in index]
+    if missing:
+        raise SpectralMeshError(f"{dataset}/manifest.json: no factors for mesh {missing[0]!r}")
+    a = np.array([index[p[0]] for p in pairs])
+    b = np.array([index[p[1]] for p in pairs])
+    region = man.get("region", "head")
+    A, _ = synthesize(factors.subset(a), region=region)
+    B, _ = synthesize(factors.subset(b), region=region)
+    T = {g: synthesize(swap_group(factors, a, b, g), region=region)[0] for g in (groups or FACTOR_GROUPS)}
+    return A, B, T
+
+
+def _tau_mean(t: np.ndarray) -> float | None:
+    return float(np.nanmean(t)) if np.isfinite(t).any() else None
+
+
+def factor_shares(S: np.ndarray, R: np.ndarray, A: np.ndarray, truths: dict[str, np.ndarray]) -> dict:
+    """Per pair, the change S - R regressed jointly on the true changes d_f = T_f - A of every
+    factor group (least squares, one coefficient per group and pair):
+
+        S - R ~ sum_f c_f d_f + r,      unexplained = ||r||^2 / ||S - R||^2
+
+    c_f = 1: the swap moved all of factor f's change, 0: none of it. Joint, unlike tau (a
+    projection on one d_f), so a change along identity is not also counted as expression where
+    their d_f overlap. Returns {group: (B,) coefficients} and "unexplained" (B,)."""
+    groups = list(truths)
+    D = np.stack([(truths[g] - A).reshape(len(A), -1) for g in groups], axis=2)  # (B, 3N, G)
+    y = (S - R).reshape(len(S), -1)
+    coef = np.full((len(A), len(groups)), np.nan)
+    unexplained = np.full(len(A), np.nan)
+    for i in range(len(A)):  # one small (3N x G) least-squares problem per pair
+        keep = np.linalg.norm(D[i], axis=0) > 0
+        if not keep.any():
+            continue
+        c, *_ = np.linalg.lstsq(D[i][:, keep], y[i], rcond=None)
+        coef[i, keep] = c
+        den = float(y[i] @ y[i])
+        unexplained[i] = float(np.sum((y[i] - D[i][:, keep] @ c) ** 2)) / den if den > 0 else np.nan
+    return {**{g: coef[:, j] for j, g in enumerate(groups)}, "unexplained": unexplained}
+
+
+def band_swap_matrix(model, dataset: str | Path, names: list[str], n_pairs: int | None = None) -> dict:
+    """Per band b and factor group f: the share c[b][f] of the true change "A with B's f" that
+    swapping B's code of band b into A's adds to A's reconstruction (:func:`factor_shares`, all
+    groups at once), and the same for the **oracle** swap on the true meshes,
+    O_b = A + (B_b - A_b) (the band components of eq. 2): what any model with this band partition
+    reaches with perfect codes. A band partition that separates the factors has c ~1 on its
+    band's factor and ~0 elsewhere. Means over the pairs; also tau of each band against each
+    truth (the projection of the module docstring) and the swap's L1 against each truth."""
+    from ..apps.transfer import take_bands
+    from ..metrics.scoring import score_reconstructions
+
+    pairs = swap_pairs(names, n_pairs)
+    A, B, T = group_truths(dataset, pairs)
+    fr = model.frame
+    Aa, _ = fr.align(A)
+    Ba, _ = fr.align(B)
+    Ta = {g: fr.align(t)[0] for g, t in T.items()}
+    cA, cB = model.encode(Aa), model.encode(Ba)
+    Ra = model.decode(cA)
+    parts_a, parts_b = model.pipeline.split(Aa), model.pipeline.split(Ba)
+    share, oracle, tau, l1 = {}, {}, {}, {}
+    for b in model.bands:
+        S = model.decode(take_bands(cA, cB, b))
+        O = Aa + (parts_b[b] - parts_a[b])
+        share[b] = {g: _tau_mean(v) for g, v in factor_shares(S, Ra, Aa, Ta).items()}
+        oracle[b] = {g: _tau_mean(v) for g, v in factor_shares(O, Aa, Aa, Ta).items()}
+        tau[b] = {g: _tau_mean(detail_transferred(S, Ra, Aa, t)) for g, t in Ta.items()}
+        l1[b] = {g: score_reconstructions(S, t, model.faces)["l1_x1e3"] for g, t in Ta.items()}
+    rec = score_reconstructions(Ra, Aa, model.faces)
+    return {"pairs": [list(p) for p in pairs], "n": len(pairs), "bands": list(model.bands),
+            "groups": list(Ta), "share": share, "oracle_share": oracle, "tau": tau, "swap_l1_x1e3": l1,
+            "reconstruct_A": {k: rec[k] for k in ("l1_x1e3", "dame_x1e2", "dihedral_x1e2")}}

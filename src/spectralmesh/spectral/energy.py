@@ -112,9 +112,11 @@ def plot_eigenvalues(eigenvalues: np.ndarray, path: str | Path, title: str | Non
 
 
 def plot_energy(fraction: np.ndarray, path: str | Path, title: str | None = None,
-                marks: Sequence[float] = (0.9, 0.99, 0.999), chosen: tuple[int, str] | None = None) -> Path:
+                marks: Sequence[float] = (0.9, 0.99, 0.999), chosen: tuple[int, str] | None = None,
+                edges: Sequence[int] = ()) -> Path:
     """PNG of E(k) (fraction of deformation energy below k), with the k reaching each mark and,
-    with ``chosen = (k, label)``, the chosen k (``prepare --k auto``) marked on both panels."""
+    with ``chosen = (k, label)``, the chosen k (``prepare --k auto``) marked on both panels;
+    ``edges``: the other band edges of a prepared directory of three or more bands (dashed)."""
     plt = _pyplot()
     E = np.asarray(fraction)
     ks = np.arange(1, len(E) + 1)
@@ -140,6 +142,12 @@ def plot_energy(fraction: np.ndarray, path: str | Path, title: str | None = None
             ax.plot([kc], [E[kc - 1]], "o", color="tab:red", ms=4)
         ax.annotate(f"chosen k={kc}" + (f" ({label})" if label else ""), (kc, 0.05), xytext=(5, 0),
                     textcoords="offset points", fontsize=8, color="tab:red")
+    for e in edges:
+        for a in (ax, ax2):
+            a.axvline(int(e), color="tab:red", lw=1.0, ls="--")
+        if 1 <= int(e) <= len(E):
+            ax.annotate(f"band edge k={int(e)} (E = {E[int(e) - 1]:.2%})", (int(e), 0.12), xytext=(5, 0),
+                        textcoords="offset points", fontsize=8, color="tab:red")
     for a in (ax, ax2):
         a.grid(alpha=0.3)
     fig.suptitle(title or "Deformation energy (M-norm) below each k")
@@ -247,6 +255,7 @@ def spectrum_folder(folder: str | Path, out: str | Path, k: int = 500, share: fl
         E, basis, chosen, summary = _dataset_energy(folder, k, share, seed, method, cache_dir, threads)
     od.mkdir()
     summary["energy_png"] = str(plot_energy(E, od.path / "energy.png", chosen=chosen,
+                                            edges=[e for e in summary.get("band_edges", []) if e != chosen[0]],
                                             title=f"{folder.name}: deformation energy below k"))
     summary["eigenvalues_png"] = str(plot_eigenvalues(basis.eigenvalues, od.path / "eigenvalues.png",
                                                       title=f"{folder.name}: first {basis.k} eigenvalues"))
@@ -272,6 +281,11 @@ def _prepared_energy(folder: Path):
     basis = SpectralBasis(U=b["U"], eigenvalues=b["eigenvalues"], mass=b["mass"])
     kc = field(meta, "k_choice", "dict", mf, required=False)
     summary: dict[str, Any] = {"prepared": str(folder), "k": k}
+    bands = field(meta, "bands", "list", mf, required=False) or []
+    starts = sorted({int(b["k_start"]) for b in bands if isinstance(b, dict) and isinstance(b.get("k_start"), int)
+                     and not isinstance(b.get("k_start"), bool) and 0 < b["k_start"] < k})
+    if starts:
+        summary["band_edges"] = starts + [k]  # three or more bands: every edge is marked
     if kc is not None:
         name = field(kc, "criterion", "str", mf, "k_choice")
         E = np.asarray(list_of(field(kc, "curve", "dict", mf, "k_choice"), "energy", "number", mf, "k_choice.curve",

@@ -23,6 +23,10 @@ SOURCE is a folder relative to the repository root (``docs/evaluation/ict150``),
     configurations ``names=a,b,...`` (default: all) found as ``SOURCE/<name>.json``.
 ``ablation-bands``
     its per-band L1 table (:func:`spectralmesh.workflows.ablation_results.band_table`), ``names=...``.
+``bands``
+    the band study of ``evaluate --ks/--bands`` (:func:`spectralmesh.workflows.band_study.doc_table`)
+    from ``SOURCE/results.json`` (``SOURCE`` may be ``a,b``: the rows of both): ``part=quality`` (L1 / DAME* / tau per band set) or ``part=swaps``
+    (the band-swap shares against the generator's factors); ``presets=a,b`` keeps those rows.
 ``choose-k``
     the k criteria measured by :func:`spectralmesh.workflows.choose_k.measure`, from every
     ``SOURCE/results*.json`` (:func:`~spectralmesh.workflows.choose_k.doc_table`), ``part=criteria``
@@ -269,7 +273,7 @@ def render(root: str | Path, source: str, kind: str, options: str = "") -> str:
     root = Path(root)
     opts = _options(options)
     allowed = {"metrics": {"rows", "cols", "label", "first", "best"}, "ablation": {"names"},
-               "ablation-bands": {"names"}, "choose-k": {"part"}}
+               "ablation-bands": {"names"}, "choose-k": {"part"}, "bands": {"part", "presets"}}
     if kind not in allowed:
         raise SpectralMeshError(f"unknown table kind {kind!r} (choose from {', '.join(allowed)})")
     bad = set(opts) - allowed[kind]
@@ -287,6 +291,13 @@ def render(root: str | Path, source: str, kind: str, options: str = "") -> str:
                              first=opts.get("first") or None, best=bool(opts.get("best")))
         files = [f"`{s.rel}/results.json`" + (f" (parameters, s / epoch: `{s.rel}/report.md`)" if s.used_report else "")
                  for s in sources.values()]
+    elif kind == "bands":
+        from .band_study import doc_table as bands_table
+
+        presets = None if "presets" not in opts else str(opts["presets"]).split(",")
+        parts = source.split(",")
+        text = bands_table([root / p for p in parts], str(opts.get("part", "quality")), presets)
+        files = [f"`{p.rstrip('/')}/results.json`" for p in parts]
     elif kind == "choose-k":
         from .choose_k import doc_table
 

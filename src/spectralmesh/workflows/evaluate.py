@@ -94,6 +94,7 @@ class EvalConfig:
     overwrite: bool = False
     precision: str | None = None  # override of the preset's precision (e.g. bf16 for the paper preset on a CPU)
     threads: int | None = None
+    figure_steps: int = 5  # steps of the eq. 10 interpolation figures (steps x steps renders per model)
 
 
 def _say(msg: str) -> None:
@@ -198,10 +199,29 @@ def _variant_provenance(cfg: EvalConfig, variant: str, dataset_digest: str) -> d
                   seed=cfg.seed, precision=cfg.precision, scoring=SCORING_VERSION)
 
 
+def cached_variant(cache: Path, want: dict, name: str, needs_run: bool = True, say=_say) -> dict | None:
+    """The cached result ``cache`` (variants/NAME.json) if its provenance is ``want`` and (for a
+    trained variant, ``needs_run``) its model directory still exists; else None, saying why."""
+    from ..io.files import read_json
+    from ..provenance import mismatch
+
+    if not cache.is_file():
+        return None
+    try:
+        doc = read_json(cache, "variant result")
+    except SpectralMeshError:
+        doc = {}
+    why = mismatch(doc.get("provenance"), want)
+    if why is None and (not needs_run or Path(doc.get("run", "")).is_dir()):
+        say(f"{name}: reusing {cache}")
+        return doc
+    say(f"{name}: {why or 'its model directory is gone'}, recomputing")
+    return None
+
+
 def evaluate(cfg: EvalConfig) -> dict:
     """Train/score every variant; write results.json, report.md and figures under ``cfg.out``."""
     from ..io.files import OutputDir, read_json, write_json
-    from ..provenance import mismatch
     from ..train.presets import get_preset
 
     cfg.out = Path(cfg.out)
@@ -220,19 +240,11 @@ def evaluate(cfg: EvalConfig) -> dict:
     for v in cfg.variants:
         cache = cfg.out / "variants" / f"{v}.json"
         want = _variant_provenance(cfg, v, data_digest)
-        if cache.is_file():
-            try:
-                doc = read_json(cache, "variant result")
-            except SpectralMeshError:
-                doc = {}
-            why = mismatch(doc.get("provenance"), want)
-            # a network variant is reused only if its run still matches too (ensure_trained checks)
-            if why is None and (v == "pca64" or Path(doc.get("run", "")).is_dir()):
-                _say(f"{v}: reusing {cache}")
-                results[v] = doc
-                reused.append(v)
-                continue
-            _say(f"{v}: {why or 'its model directory is gone'}, recomputing")
+        doc = cached_variant(cache, want, v, needs_run=v != "pca64", say=_say)
+        if doc is not None:
+            results[v] = doc
+            reused.append(v)
+            continue
         _say(f"{v}: {'fitting' if v == 'pca64' else 'training'} ({LABELS[v]})")
         doc = _run_pca(cfg) if v == "pca64" else _run_network_variant(cfg, v)
         doc["provenance"] = want
@@ -283,7 +295,7 @@ def _applications(cfg: EvalConfig, results: dict) -> dict:
     figs.mkdir(parents=True, exist_ok=True)
     order = np.argsort(results[two[0]]["splits"]["test"]["per_mesh_l1_x1e3"])
     A, B = test[int(order[len(order) // 2])], test[int(order[-1])]
-    out = {"figures": interpolation_figures(models, A, B, 5, figs) + edit_figures(models, A, 4, cfg.seed, figs)}
+    out = {"figures": interpolation_figures(models, A, B, cfg.figure_steps, figs) + edit_figures(models, A, 4, cfg.seed, figs)}
     rows, raw = disentanglement_rows(models, test[: min(8, len(test))], n_edits=8, seed=cfg.seed)
     out["disentanglement_rows"], out["disentanglement"] = rows, raw
     rows, raw = diversity_rows(models, load_aligned(prep, "train"), seed=cfg.seed)

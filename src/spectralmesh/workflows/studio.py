@@ -9,7 +9,8 @@ colour bar (cube units or the data's units), and a panel with
   training codes) with "resample" and "reset" -- multi-frequency editing (paper 7.3): the low
   band moves the overall shape, the high band the fine detail; the header states the
   Conditioning Factor gamma (section 5) that bounds how independent the two are;
-* a two-face blend: meshes A and B, alpha (high band) and beta (low band) of eq. 10 (7.2), the
+* a two-face blend: meshes A and B, alpha (high band) and beta (low band) of eq. 10 (7.2; with
+  three or more bands, ``prepare --bands``, a weight slider per middle band), the
   plain vertex interpolation of eq. 11 beside it for comparison, and detail transfer (A's low
   band with B's high band);
 * export of the current mesh (OBJ/PLY, the input's units and pose) and codes (JSON, the format
@@ -203,7 +204,7 @@ class Studio:
         self._on(self.units, "units", self._set_units)
 
         self.sliders: dict[str, list[Any]] = {}
-        roles = {st.low_band: "overall shape", st.high_band: "fine detail"}
+        roles = {st.low_band: "overall shape", st.high_band: "fine detail", **{m: "middle frequencies" for m in st.mid_weights}}
         order = [st.low_band] + [b for b in st.bands if b != st.low_band]
         for b in order:
             dirs = st.directions[b]
@@ -232,6 +233,9 @@ class Studio:
             self.beta = gui.add_slider(f"beta ({st.low_band} band)", min=0.0, max=1.0, step=STEP,
                                        initial_value=0.0, hint="eq. 10: weight of B's low-band code",
                                        disabled=len(st.bands) == 1)
+            self.mid_sliders = {m: gui.add_slider(f"weight ({m} band)", min=0.0, max=1.0, step=STEP, initial_value=0.0,
+                                                  hint=f"eq. 10: weight of B's {m}-band code")
+                                for m in st.mid_weights}
             self.transfer_btn = gui.add_button("Detail transfer: A's shape + B's detail",
                                                disabled=not st.can_transfer)
             self.lerp_box = gui.add_checkbox("show eq. 11 vertex lerp (left)", initial_value=False)
@@ -240,6 +244,8 @@ class Studio:
         self._on(self.blend_b, "blend B", lambda v: st.set_blend(b=self._id_of(v)), resync=True)
         self._on(self.alpha, "alpha", lambda v: st.set_blend(alpha=v), resync="sliders")
         self._on(self.beta, "beta", lambda v: st.set_blend(beta=v), resync="sliders")
+        for m, h in self.mid_sliders.items():
+            self._on(h, f"{m} weight", lambda v, m=m: st.set_blend(weights={m: v}), resync="sliders")
         self._on(self.transfer_btn, "transfer", lambda v: st.transfer(), resync=True)
         self._on(self.lerp_box, "vertex lerp", self._set_lerp)
         self._on(self.delta, "delta", self._set_delta)
@@ -355,6 +361,8 @@ class Studio:
             self.blend_b.value = self._labels[st.blend_b]
             self.alpha.value = round(st.alpha, 2)
             self.beta.value = round(st.beta, 2)
+            for m, h in self.mid_sliders.items():
+                h.value = round(st.mid_weights[m], 2)
             self.heat_box.value = self._heat_on
             self.lerp_box.value = self._lerp_on
             self.delta.value = round(self._delta, 2)

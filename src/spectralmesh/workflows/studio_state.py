@@ -310,6 +310,8 @@ class StudioState:
         ids = list(self.library)
         self.blend_a, self.blend_b = ids[0], ids[1] if len(ids) > 1 else ids[0]
         self.alpha, self.beta = 0.0, 0.0
+        #: weight of B's code for each band between the lowest and the top one (three or more bands)
+        self.mid_weights = {b: 0.0 for b in self._freq[1:-1]}
         self.base_id = ids[0]
         self.codes: dict[str, np.ndarray] = {}
         self._select(ids[0])
@@ -499,6 +501,7 @@ class StudioState:
 
     def _blend_from(self, mid: str) -> None:
         self.blend_a, self.alpha, self.beta = mid, 0.0, 0.0
+        self.mid_weights = {b: 0.0 for b in self.mid_weights}
         if self.blend_b == mid:
             self.blend_b = next((i for i in self.library if i != mid), mid)
 
@@ -545,14 +548,19 @@ class StudioState:
         """Put one band's code back to the start mesh's."""
         self.codes[b] = self._entry_codes(self.library[self.base_id])[b].copy()
 
-    def blend_weights(self, alpha: float, beta: float) -> dict[str, float]:
-        """Per-band weight of B in eq. 10: beta for the low band, alpha for every other band."""
-        return {b: (beta if b == self.low_band else alpha) for b in self.bands}
+    def blend_weights(self, alpha: float, beta: float, mids: dict[str, float] | None = None) -> dict[str, float]:
+        """Per-band weight of B in eq. 10: beta for the lowest band, alpha for the top band, and
+        with three or more bands each middle band its own weight (``mids``, default the current)."""
+        mids = self.mid_weights if mids is None else mids
+        return {b: beta if b == self.low_band else alpha if b == self.high_band else mids[b] for b in self.bands}
 
-    def set_blend(self, a: Any = None, b: Any = None, alpha: Any = None, beta: Any = None) -> bool:
+    def set_blend(self, a: Any = None, b: Any = None, alpha: Any = None, beta: Any = None,
+                  weights: dict | None = None) -> bool:
         """Eq. 10: current codes = per-band interpolation of A's and B's codes (A is the start).
 
-        Arguments left None keep their last value; one bad argument rejects the whole call.
+        ``weights``: {middle band: weight of B} for models of three or more bands (alpha is the
+        top band's, beta the lowest's). Arguments left None keep their last value; one bad
+        argument rejects the whole call.
         """
         from ..apps.interpolate import interpolate_codes
 
@@ -569,10 +577,22 @@ class StudioState:
                 return False
             if len(self.bands) == 1 and be != 0.0 and beta is not None:
                 return reject("beta", beta, "the model has one band (alpha weights it)")
+            mids = dict(self.mid_weights)
+            if weights is not None:
+                if not isinstance(weights, dict):
+                    return reject("weights", weights, "must map middle bands to weights")
+                for band, w in weights.items():
+                    if _check_choice(band, list(self.mid_weights), "middle band") is None:
+                        return False
+                    v = _check_number(w, 0.0, 1.0, f"{band} weight")
+                    if v is None:
+                        return False
+                    mids[band] = v
             self.blend_a, self.blend_b, self.alpha, self.beta = new_a, new_b, al, be
+            self.mid_weights = mids
             ca = self._entry_codes(self.library[new_a])
             cb = self._entry_codes(self.library[new_b])
-            w = self.blend_weights(al, be) if len(self.bands) > 1 else {self.bands[0]: al}
+            w = self.blend_weights(al, be, mids) if len(self.bands) > 1 else {self.bands[0]: al}
             mixed = interpolate_codes({k: v[None] for k, v in ca.items()}, {k: v[None] for k, v in cb.items()}, w)
             self.base_id = new_a
             self._entry_start(self.library[new_a])
@@ -580,10 +600,11 @@ class StudioState:
             return True
 
     def transfer(self, a: Any = None, b: Any = None) -> bool:
-        """Detail transfer: A's low band with B's high band (eq. 10 at alpha = 1, beta = 0)."""
+        """Detail transfer: A's low band with B's high band (eq. 10 at alpha = 1, beta = 0; any
+        middle bands stay A's)."""
         if not self.can_transfer:
             return reject("detail transfer", a, "the model has a single band")
-        return self.set_blend(a, b, alpha=1.0, beta=0.0)
+        return self.set_blend(a, b, alpha=1.0, beta=0.0, weights={m: 0.0 for m in self.mid_weights})
 
     def vertex_lerp(self, delta: Any) -> np.ndarray | None:
         """Eq. 11 between the blend meshes A and B (their geometry, model frame), or None."""
