@@ -20,9 +20,7 @@ def swap_codes(codes_shape: dict[str, np.ndarray], codes_detail: dict[str, np.nd
     for b in (high, low):
         if b not in codes_shape or b not in codes_detail:
             raise SpectralMeshError(f"detail transfer needs bands {high!r} and {low!r}; codes have {sorted(codes_shape)}")
-    out = {b: np.asarray(v, dtype=np.float64).copy() for b, v in codes_shape.items()}
-    out[high] = np.asarray(codes_detail[high], dtype=np.float64).copy()
-    return out
+    return take_bands(codes_shape, codes_detail, [high])
 
 
 def take_bands(codes_a: dict[str, np.ndarray], codes_b: dict[str, np.ndarray], bands) -> dict[str, np.ndarray]:

@@ -718,6 +718,15 @@ def read_manifest(folder: str | Path) -> dict[str, Any]:
     return doc
 
 
+def is_ict_multi(folder: str | Path) -> bool:
+    """Whether ``folder`` is an ``ict-multi`` data set (its manifest.json names this format): a set
+    whose factors give band swaps a ground truth."""
+    from ..io.files import read_json
+
+    man = Path(folder) / "manifest.json"
+    return man.is_file() and read_json(man, "manifest").get("format") == FORMAT
+
+
 def load_factors(folder: str | Path) -> MultiFactors:
     """The exact factors a folder was written with (``synthesize`` of them gives its meshes)."""
     doc = read_manifest(folder)

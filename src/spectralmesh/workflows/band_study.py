@@ -85,15 +85,7 @@ def check_band_sets(band_sets: Sequence[Sequence[int]], flag: str = "--bands") -
     return out
 
 
-def _is_multi(dataset: Path) -> bool:
-    from ..data.ict_multi import FORMAT
-    from ..io.files import read_json
-
-    man = Path(dataset) / "manifest.json"
-    return man.is_file() and read_json(man, "manifest").get("format") == FORMAT
-
-
-def _variant(cfg: BandStudyConfig, edges: list[int], preset: str, data_digest: str, multi: bool) -> dict:
+def _variant(cfg: BandStudyConfig, edges: list[int], preset: str, multi: bool) -> dict:
     from ..apps.model import MeshModel
     from ..features import BandSpec
     from ..metrics.scoring import score_reconstructions
@@ -164,7 +156,9 @@ def band_study(cfg: BandStudyConfig) -> dict:
         od.check_empty()
     od.mkdir()
     presets = [cfg.preset] + ([REFERENCE_PRESET] if cfg.reference and cfg.preset != REFERENCE_PRESET else [])
-    multi = _is_multi(cfg.dataset)
+    from ..data.ict_multi import is_ict_multi
+
+    multi = is_ict_multi(cfg.dataset)
     digest = _dataset_digest(cfg.dataset)
     _say(f"band sets {'; '.join(','.join(map(str, s)) for s in cfg.band_sets)}; presets {', '.join(presets)}; "
          f"seed {cfg.seed}" + ("; band swaps against the generator's factors" if multi else ""))
@@ -182,7 +176,7 @@ def band_study(cfg: BandStudyConfig) -> dict:
                     doc["code_sizes"] = MeshModel.load(doc["run"]).code_sizes()
                 rows.append(doc)
                 continue
-            doc = _variant(cfg, edges, preset, digest, multi)
+            doc = _variant(cfg, edges, preset, multi)
             doc["provenance"] = want
             write_json(cache, doc)
             rows.append(doc)

@@ -300,23 +300,19 @@ def _applications(cfg: EvalConfig, results: dict) -> dict:
     out["disentanglement_rows"], out["disentanglement"] = rows, raw
     rows, raw = diversity_rows(models, load_aligned(prep, "train"), seed=cfg.seed)
     out["diversity_rows"], out["diversity"] = rows, raw
-    from ..data.ict_multi import FORMAT as MULTI
+    from ..data.ict_multi import is_ict_multi
 
-    man = Path(cfg.dataset) / "manifest.json"
-    if man.is_file():
-        from ..io.files import read_json
+    if is_ict_multi(cfg.dataset):
+        from ..eval.swap import band_swap_scores
 
-        if read_json(man, "manifest").get("format") == MULTI:
-            from ..eval.swap import band_swap_scores
+        names = split_names(prep, "test")
+        if len(names) < 2:  # a tiny set: pair the test mesh with the validation meshes
+            names = names + split_names(prep, "val")
+        out["band_swap"] = {label: band_swap_scores(m, cfg.dataset, names) for label, m in models.items()}
+        from .figures import swap_figures
 
-            names = split_names(prep, "test")
-            if len(names) < 2:  # a tiny set: pair the test mesh with the validation meshes
-                names = names + split_names(prep, "val")
-            out["band_swap"] = {label: band_swap_scores(m, cfg.dataset, names) for label, m in models.items()}
-            from .figures import swap_figures
-
-            out["figures"] += swap_figures(models, cfg.dataset, names, figs)
-            _say(f"band swaps on {len(names)} test pairs: " + "; ".join(
-                f"{lab} swap L1 {r['swap']['l1_x1e3']:.3f}e-3, leak high->low {r['leak_high_to_low']:.3f}"
-                for lab, r in out["band_swap"].items()))
+        out["figures"] += swap_figures(models, cfg.dataset, names, figs)
+        _say(f"band swaps on {len(names)} test pairs: " + "; ".join(
+            f"{lab} swap L1 {r['swap']['l1_x1e3']:.3f}e-3, leak high->low {r['leak_high_to_low']:.3f}"
+            for lab, r in out["band_swap"].items()))
     return out
