@@ -57,6 +57,7 @@ from .cores import REFRESH_STEPS
 from .distributed import SINGLE, DistInfo, shard, wrap
 from .lock import LOCK_NAME, RunLock
 from .presets import DEFAULT_PRESET, Preset, Schedule, default_latent_channels, get_preset, preset_from_dict
+from .selection import Selection, val_l1
 
 LOSSES_CSV = "losses.csv"
 #: on CUDA, features up to this size are copied once into page-locked memory; larger sets stay
@@ -288,6 +289,7 @@ class Run:
     ddp: torch.nn.Module | None = None  # the DistributedDataParallel wrapper when dist.enabled
     scaler: object = None  # torch.amp.GradScaler for fp16 (CUDA)
     cores: object = None  # spectralmesh.train.cores.CoreShare: the thread pools' share of the cores
+    selection: Selection | None = None  # which state the model directory holds (spectralmesh.train.selection)
 
     @property
     def names(self) -> list[str]:
@@ -359,6 +361,8 @@ def build_run(st: RunSettings, cache_dir: str | Path | None = None, dist: DistIn
         run.history = list(cdoc.get("history", []))
         run.start_epoch = int(cdoc["epoch"])
         run.step = int(cdoc.get("step", run.start_epoch * schedule.steps_per_epoch))
+        if cdoc.get("selection") is not None:
+            run.selection = Selection.from_dict(cdoc["selection"], str(st.out / CHECKPOINT_JSON))
     else:
         if mcfg.vertex_bias:
             model.init_vertex_bias({b: t.mean(0) for b, t in data.features["train"].items()})
@@ -664,11 +668,12 @@ def _run_epochs(st: RunSettings, cache_dir, dist: DistInfo, log, progress: bool,
         if resume:
             artefact.atomic_write_json(out / artefact.CONFIG,
                                        {"format": artefact.MODEL_FORMAT, "version": 1, **run.config_doc})
-            artefact.write_weights(out, model, run.start_epoch)  # weights match the restored checkpoint
         else:
             artefact.copy_prepared(data.path, out)
             artefact.write_static(out, run.config_doc, mcfg.architecture, run.artifacts, data.scale, data.offset)
-            artefact.write_weights(out, model, 0)
+        if run.selection is None:  # a fresh run, or one resumed from before model selection: its start
+            run.selection = Selection.begin(run.start_epoch, val_l1(validate(run), run.names))
+            artefact.write_weights(out, model, run.start_epoch)
     n_train = data.n("train")
     par = f"; {dist.world} processes ({dist.backend}), {torch.get_num_threads()} threads each" if dist.enabled \
         else f"; {torch.get_num_threads()} threads"
@@ -689,15 +694,19 @@ def _run_epochs(st: RunSettings, cache_dir, dist: DistInfo, log, progress: bool,
             row.update(run_epoch(run, epoch, bar))
             run.scheduler.step()
             train_s = time.perf_counter() - t0
+            taken = False
             if main:
                 row.update(validate(run))
+                taken = run.selection.consider(epoch + 1, val_l1(row, run.names))
+                row["selected_epoch"] = run.selection.epoch
             row["seconds"] = time.perf_counter() - t0
             row["meshes_per_s"] = n_train / train_s
             run.history.append(row)
             if main:
                 save_checkpoint(out, epoch + 1, model, run.optimizer, run.scheduler, run.generators,
-                                {"history": run.history, "step": run.step})
-                artefact.write_weights(out, model, epoch + 1)
+                                {"history": run.history, "step": run.step, "selection": run.selection.to_dict()})
+                if taken:
+                    artefact.write_weights(out, model, epoch + 1)
                 atomic_write_text(out / LOSSES_CSV, history_csv(run.history))
             trained += 1
             post = {f"L_{b}": f"{row[f'train_loss_{b}']:.4g}" for b in run.names}
@@ -708,10 +717,20 @@ def _run_epochs(st: RunSettings, cache_dir, dist: DistInfo, log, progress: bool,
     finally:
         bar.close()
     if main:
-        artefact.write_code_stats(out, code_statistics(run))
+        finish_selection(run)
     distributed.barrier(dist)
     return run, trained, t_start
 
 
-def artefact_config(run: str | Path) -> dict:
-    return artefact.read_config(run)
+def finish_selection(run: Run) -> None:
+    """Put the selected state (what ``weights.safetensors`` holds) back into the model, write the
+    training codes' statistics of that state and record the selection in config.json."""
+    out, sel = run.settings.out, run.selection
+    last = run.history[-1]["epoch"] if run.history else run.start_epoch
+    if sel.epoch != last:
+        artefact.load_weights(run.model, artefact.load_tensors(out / artefact.WEIGHTS), out / artefact.WEIGHTS,
+                              out / artefact.CONFIG)
+    artefact.write_code_stats(out, code_statistics(run))
+    run.config_doc["training"]["selected_epoch"] = sel.epoch
+    run.config_doc["selection"] = sel.to_dict()
+    artefact.atomic_write_json(out / artefact.CONFIG, {"format": artefact.MODEL_FORMAT, "version": 1, **run.config_doc})
