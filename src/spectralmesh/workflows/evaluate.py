@@ -155,6 +155,7 @@ def _run_network_variant(cfg: EvalConfig, variant: str) -> dict:
             "training": done, "preset": conf.get("preset_description", preset), "architecture": arch,
             "parameters": conf.get("parameters", {}).get("total"), "seconds_per_epoch": secs,
             "epochs": hist.get("epochs"), "steps": hist.get("steps"), "gamma": model.gamma,
+            "selected_epoch": hist.get("selected_epoch"),
             "splits": _score_splits(model.reconstruct, prep, model.faces)}
 
 

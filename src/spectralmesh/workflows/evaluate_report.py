@@ -57,6 +57,11 @@ def write_eval_report(cfg, results: dict, summary: dict, apps: dict | None = Non
           f"DR normalised per channel (sec. 4.1.2) unless the row says per vertex. {SCORE_NOTE} "
           "Means over the meshes of each split.", "",
           "## Table 3 (train / test)", "", _table(t3, _header("method", ("train", "test"))), ""]
+    chosen = [f"{d['label']}: epoch {d['selected_epoch']} of {d.get('epochs')}" for d in nets.values()
+              if d.get("selected_epoch") is not None]
+    if chosen:
+        md += ["Each network is the state of its best validation epoch, its start (epoch 0) included "
+               "(`spectralmesh.train.selection`): " + "; ".join(chosen) + ".", ""]
     if "pca64" in results:
         c = results["pca64"].get("components")
         md += [f"PCA has {c} components" + (" (the training set has fewer than 65 meshes, so it reproduces every "

@@ -1,0 +1,199 @@
+"""The learning curve of issue 27: each model against the number of training meshes, on one set of test pairs.
+
+For every ``n`` of ``--ns`` the first ``n`` meshes of the data set's training split (its
+``split.json``, or the seeded default) are taken with the **same** validation and test meshes: a
+folder of links to those meshes and a ``split.json`` (:func:`subset_folder`), prepared as the
+ablation prepares (k = 500, both bands standardised Euclidean). Each configuration of
+:data:`CONFIGS` is trained on it and scored exactly as :func:`spectralmesh.workflows.ablation.score_model`
+scores the ablation: test L1 / DAME* / |Δθ|, the band swaps of the test pairs against the
+generator's truth (τ, both leaks; the pairs come from the full data set's manifest, so every ``n``
+is scored on the same pairs), the per-band L1 of train and validation, the wall time, and the
+epoch that model selection kept (:mod:`spectralmesh.train.selection`). One JSON file per
+``(n, configuration)``: ``<results>/n<n>_<config>.json``; :func:`table` writes the markdown table
+and :func:`figure` the plot (quality and τ against n, every model).
+
+    python -m spectralmesh.workflows.learning_curve run --data runs/multi3000 --ns 255,1000,2550 \\
+        --configs pca,pca128,pca512 --work runs/lc --results docs/evaluation/learning_curve
+    python -m spectralmesh.workflows.learning_curve table docs/evaluation/learning_curve
+    python -m spectralmesh.workflows.learning_curve figure docs/evaluation/learning_curve
+
+Heavy (a prepared set per n, a training per configuration); never run by the tests.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+from ..errors import SpectralMeshError
+
+#: name -> (what it is, preset, overrides of train()); the code size is 8 latent vertices x channels per band
+CONFIGS: dict[str, tuple[str, str, dict]] = {
+    "pca": ("spectral PCA, 32 + 32 numbers (the closed form of the default)", "pca", {}),
+    "pca128": ("spectral PCA, 128 + 128 numbers", "pca", {"latent_channels": 16}),
+    "pca512": ("spectral PCA, 512 + 512 numbers (the linear ceiling)", "pca", {"latent_channels": 64}),
+    "quick": ("the default network (preset quick, 32 + 32, model selection)", "quick", {}),
+}
+K = 500
+
+
+def subset_folder(data: str | Path, n_train: int, out: str | Path) -> Path:
+    """A folder holding links to the first ``n_train`` training meshes of ``data`` and all its
+    validation and test meshes, with a ``split.json`` saying so (the same val/test for every n)."""
+    from ..data.meshset import MeshSet
+    from ..data.splits import dataset_split
+    from ..io.files import write_json
+
+    data, out = Path(data), Path(out)
+    names = MeshSet.names_in(data) if hasattr(MeshSet, "names_in") else None
+    if names is None:
+        names = sorted(p.name for p in data.iterdir() if p.suffix.lower() in (".ply", ".obj"))
+    split, _ = dataset_split(names, data)
+    if not 2 <= n_train <= len(split["train"]):
+        raise SpectralMeshError(f"--ns {n_train}: must be in 2..{len(split['train'])} (the training meshes of {data})")
+    keep = {"train": split["train"][:n_train], "val": split["val"], "test": split["test"]}
+    out.mkdir(parents=True, exist_ok=True)
+    for names_ in keep.values():
+        for name in names_:
+            link = out / name
+            if not link.exists():
+                os.symlink((data / name).resolve(), link)
+    write_json(out / "split.json", keep)
+    return out
+
+
+def run_point(data: str | Path, n_train: int, configs: list[str], work: str | Path, results: str | Path) -> list[dict]:
+    """Prepare the ``n_train`` subset (cached in ``work``) and train and score each configuration."""
+    from ..apps.model import MeshModel
+    from ..features import BandSpec
+    from ..io.files import write_json
+    from ..prepare import prepare
+    from ..train.loop import train
+    from .ablation import machine_line, score_model
+
+    bad = [c for c in configs if c not in CONFIGS]
+    if bad:
+        raise SpectralMeshError(f"--configs: unknown configuration {bad[0]!r} (choose from {', '.join(CONFIGS)})")
+    data, work, results = Path(data), Path(work), Path(results)
+    folder = subset_folder(data, n_train, work / f"n{n_train}" / "data")
+    prep = work / f"n{n_train}" / "prepared"
+    t0 = time.perf_counter()
+    if not (prep / "prepared.json").is_file():
+        bands = [BandSpec("high", "euclidean_std", K, None), BandSpec("low", "euclidean_std", 0, K)]
+        prepare(folder, prep, k=K, bands=bands, seed=0, progress=False, overwrite=True,
+                say=lambda m: print(f"[learning curve] n={n_train} prepare: {m}", flush=True))
+    t_prep = time.perf_counter() - t0
+    docs = []
+    for name in configs:
+        what, preset, over = CONFIGS[name]
+        run = work / f"n{n_train}" / "runs" / name
+        t0 = time.perf_counter()
+        train(prep, run, preset=preset, seed=0, progress=False, overwrite=True, **over)
+        t_train = time.perf_counter() - t0
+        cfg = MeshModel.load(run).net.config
+        tr = cfg.get("training", {})
+        doc = {"n_train": n_train, "config": name, "what": what, "preset": cfg.get("preset_description", preset),
+               "epochs": tr.get("epochs"), "steps": tr.get("steps"), "selected_epoch": tr.get("selected_epoch"),
+               "precision": tr.get("precision"), "train_seconds": t_train, "prepare_seconds": t_prep,
+               "machine": machine_line(), **score_model(run, prep, data)}
+        results.mkdir(parents=True, exist_ok=True)
+        write_json(results / f"n{n_train}_{name}.json", doc)
+        t, sw = doc["test"], doc["swap"]
+        print(f"[learning curve] n={n_train} {name}: test L1 {t['l1_x1e3']:.3f} DAME* {t['dame_x1e2']:.3f} "
+              f"tau {sw['detail_transferred']:.3f} ({t_train:.0f} s, epoch {doc['selected_epoch']})", flush=True)
+        docs.append(doc)
+    return docs
+
+
+def load(results: str | Path) -> list[dict]:
+    """Every ``n<n>_<config>.json`` of ``results``, sorted by configuration order then n."""
+    results = Path(results)
+    docs = [json.loads(p.read_text()) for p in sorted(results.glob("n*_*.json"))]
+    order = {c: i for i, c in enumerate(CONFIGS)}
+    return sorted(docs, key=lambda d: (order.get(d["config"], len(order)), d["n_train"]))
+
+
+def table(results: str | Path) -> str:
+    """One row per (configuration, n): test L1 / DAME* / |Δθ|, τ, both leaks, the kept epoch, seconds."""
+    docs = load(results)
+    if not docs:
+        raise SpectralMeshError(f"{results}: no learning-curve results (n<N>_<config>.json)")
+    head = ["model", "n_train", "test L1 x1e-3", "test DAME* x1e-2", "test |Δθ| x1e-2", "τ", "leak high→low",
+            "leak low→high", "kept epoch", "train s"]
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for d in docs:
+        t, s = d["test"], d["swap"]
+        kept = "—" if d.get("epochs") in (None, 0) else f"{d['selected_epoch']} of {d['epochs']}"
+        rows.append("| " + " | ".join([
+            f"`{d['config']}`", str(d["n_train"]), f"{t['l1_x1e3']:.3f}", f"{t['dame_x1e2']:.3f}",
+            f"{t['dihedral_x1e2']:.3f}", f"{s['detail_transferred']:.3f}", f"{s['leak_high_to_low']:.4f}",
+            f"{s['leak_low_to_high']:.3f}", kept, f"{d['train_seconds']:.0f}"]) + " |")
+    return "\n".join(rows) + "\n"
+
+
+def figure(results: str | Path, out: str | Path | None = None) -> Path:
+    """Test DAME* and τ against n_train, one line per configuration (``learning_curve.png``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    docs = load(results)
+    if not docs:
+        raise SpectralMeshError(f"{results}: no learning-curve results (n<N>_<config>.json)")
+    out = Path(out) if out else Path(results) / "learning_curve.png"
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    for cfg in dict.fromkeys(d["config"] for d in docs):
+        ds = [d for d in docs if d["config"] == cfg]
+        n = [d["n_train"] for d in ds]
+        for ax, val in zip(axes, ([d["test"]["l1_x1e3"] for d in ds], [d["test"]["dame_x1e2"] for d in ds],
+                                  [d["swap"]["detail_transferred"] for d in ds])):
+            ax.plot(n, val, marker="o", label=cfg)
+    for ax, title in zip(axes, ("test L1 x1e-3", "test DAME* x1e-2", "detail transferred τ")):
+        ax.set_xscale("log")
+        ax.set_xlabel("training meshes")
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+    axes[2].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m spectralmesh.workflows.learning_curve", description=__doc__.split("\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="prepare, train and score every (n, configuration)")
+    r.add_argument("--data", required=True, help="an ict-multi data set (its manifest gives the swap truth)")
+    r.add_argument("--ns", required=True, help="training set sizes, comma-separated (e.g. 255,1000,2550)")
+    r.add_argument("--configs", default="pca,pca128,pca512", help=f"comma-separated, of {', '.join(CONFIGS)}")
+    r.add_argument("--work", required=True, help="scratch folder (subsets, prepared sets, runs)")
+    r.add_argument("--results", required=True, help="where the JSON results go")
+    for name in ("table", "figure"):
+        sub.add_parser(name).add_argument("results")
+    a = p.parse_args(argv)
+    try:
+        if a.cmd == "run":
+            try:
+                ns = [int(x) for x in a.ns.split(",")]
+            except ValueError:
+                raise SpectralMeshError(f"--ns {a.ns!r}: expected comma-separated integers") from None
+            for n in ns:
+                run_point(a.data, n, a.configs.split(","), a.work, a.results)
+        elif a.cmd == "table":
+            sys.stdout.write(table(a.results))
+        else:
+            print(figure(a.results))
+    except SpectralMeshError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
