@@ -22,11 +22,11 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q tests
 
 bench: $(STAMP)
-	$(BIN)/spectralmesh bench all --json runs/bench/all.json
+	$(BIN)/spectralmesh bench all --overwrite --json runs/bench/all.json
 
 # every benchmark at its smallest settings (a minute or two on 2 cores): checks that each one runs
 bench-quick: $(STAMP)
-	$(BIN)/spectralmesh bench all --quick --json runs/bench/quick.json
+	$(BIN)/spectralmesh bench all --quick --overwrite --json runs/bench/quick.json
 
 clean:
 	rm -rf runs .pytest_cache

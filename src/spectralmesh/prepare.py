@@ -174,7 +174,7 @@ def _workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def prepare(dataset: str | Path, out: str | Path, k: int | str = 500, bands: Sequence[BandSpec] | None = None,
+def prepare(dataset: str | Path, out: str | Path, k: int | str | None = 500, bands: Sequence[BandSpec] | None = None,
             seed: int = 0, solver: str = "auto", cache_dir: str | Path | None = None, force: bool = False,
             progress: bool = True, overwrite: bool = False, say: Callable[[str], None] | None = None,
             workers: int | None = None, use_cache: bool = True, k_criterion: str | None = None,
@@ -190,6 +190,7 @@ def prepare(dataset: str | Path, out: str | Path, k: int | str = 500, bands: Seq
     The basis cache (``cache_dir``, default :func:`spectralmesh.cache.cache_root`) gains an entry
     only when this call succeeds; ``use_cache=False`` writes none (``prepare --no-cache``).
 
+    ``k=None`` with ``bands``: k is their top edge (``prepare --bands``; messages then name ``--bands``).
     ``k="auto"``: the cut of the two ``bands`` is chosen by the criterion ``k_criterion`` (default
     ``energy``) with ``k_options`` (e.g. ``{"energy": 0.99, "k_max": 1000}``; see
     :mod:`spectralmesh.spectral.k_criteria`), recorded as prepared.json's ``k_choice``.
@@ -221,6 +222,9 @@ def _prepare(dataset, out, k, bands, seed, solver, cache_dir, force, progress, o
     from .spectral.k_criteria import DEFAULT_CRITERION, get_k_criterion, option_flag
 
     say = say or _say
+    from_bands = k is None and bands is not None  # k is the top edge of the given bands (prepare --bands)
+    if from_bands:
+        k = max([b.k_start for b in bands] + [1])
     auto = isinstance(k, str) and k == "auto"
     if not auto and (isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1):
         raise SpectralMeshError(f"--k {k!r}: must be a positive integer or 'auto'")
@@ -265,7 +269,7 @@ def _prepare(dataset, out, k, bands, seed, solver, cache_dir, force, progress, o
             bands = _bands_with_options(bands_at(k))
         if needs_basis and max(b.k_start for b in bands) >= ms.n_vertices:
             edges = sorted(b.k_start for b in bands if b.k_start > 0)
-            flag = f"--k {k}" if len(edges) == 1 else f"--bands {','.join(map(str, edges))}"
+            flag = f"--k {k}" if len(edges) == 1 and not from_bands else f"--bands {','.join(map(str, edges))}"
             raise SpectralMeshError(f"{flag}: must be below the vertex count ({ms.n_vertices})")
 
         prov = provenance_of(ms, split, bands, k, seed, solver, k_choice=k_request)

@@ -9,6 +9,8 @@ from .common import record, time_it
 
 #: ``--quick``: 4 heads, one timed run
 QUICK = {"n": 4, "repeats": 1}
+#: options naming files this benchmark reads (never its --json output: cli.bench.json_output)
+INPUTS = ("dataset",)
 
 
 def add_arguments(p) -> None:

@@ -32,6 +32,8 @@ DEFAULT_MODEL = "runs/demo/model_gamma1"
 QUICK = {"moves": 3, "repeats": 2, "thread_counts": "1"}
 #: ``bench all``: train a small model first when there is none
 ALL = {"make_model": True}
+#: options naming files this benchmark reads (never its --json output: cli.bench.json_output)
+INPUTS = ("model",)
 #: the model --make-model trains: (ICT heads, k, preset, epochs), normally and with --quick
 MADE_MODEL = {False: (30, 500, "quick", 3), True: (8, 30, "tiny", 1)}
 

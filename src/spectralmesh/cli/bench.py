@@ -8,13 +8,17 @@ a check that it runs, not a measurement). A module may also set ``ALL``: option 
 
 Every benchmark is given the resolved thread count in ``args.threads`` (``--threads`` or the
 cores this process may use) and the user's own request, or None, in ``args.threads_fixed``.
+
+``--json FILE`` is checked before the benchmark runs (:func:`json_output`): a folder, an existing
+file without ``--overwrite``, or one of the files the benchmark reads (a module's ``INPUTS``: the
+names of its options that give input files or folders, e.g. ``bench io --dataset``) is refused.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
 
-from .options import positive_int
+from .options import add_overwrite, add_threads
 
 BENCH_MODULES = ["io", "spectral", "dr", "dr_options", "train", "metrics", "datagen", "studio", "prepare"]
 
@@ -35,6 +39,32 @@ def apply_quick(mod, parser: argparse.ArgumentParser, args: argparse.Namespace) 
     for key, value in getattr(mod, "QUICK", {}).items():
         if getattr(args, key) == parser.get_default(key):
             setattr(args, key, value)
+
+
+def _input_files(mods, args) -> list:
+    """The files the benchmarks ``mods`` read (their ``INPUTS`` options; a folder counts with the
+    files in it): never the ``--json`` output."""
+    from pathlib import Path
+
+    out: list = []
+    for mod in mods:
+        for key in getattr(mod, "INPUTS", ()):
+            given = getattr(args, key, None)
+            if given is None:
+                continue
+            p = Path(given)
+            out.append(p)
+            if p.is_dir():
+                out += [q for q in p.iterdir() if q.is_file()]
+    return out
+
+
+def json_output(args, mods) -> None:
+    """Refuse ``--json`` before any work: a folder, an existing file without ``--overwrite``, an input."""
+    if args.json:
+        from ..io.files import output_file
+
+        output_file(args.json, overwrite=args.overwrite, option="--json", inputs=_input_files(mods, args))
 
 
 def _records(mod, args) -> list[dict]:
@@ -69,6 +99,7 @@ def _run(mod, parser, args) -> int:
 
     if args.quick:
         apply_quick(mod, parser, args)
+    json_output(args, [mod])
     records = _records(mod, args)
     print(format_table(records))
     if args.json:
@@ -79,11 +110,11 @@ def _run(mod, parser, args) -> int:
 
 def _common(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument("--json", help=f"write {what} records to this JSON file")
-    p.add_argument("--threads", type=positive_int, default=None,
-                   help="BLAS/torch threads (default: the cores this process may use)")
+    add_threads(p, "BLAS/torch threads (default: the cores this process may use)")
     p.add_argument("--quick", action="store_true",
                    help="smallest settings (small meshes, 1-2 repeats, tiny training): checks that it runs, "
                         "the figures mean little")
+    add_overwrite(p)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -99,6 +130,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     def _all(a):
         from ..bench.common import format_table, write_json
 
+        json_output(a, [])  # bench all runs every benchmark with its defaults (no input options)
         records = []
         for name, mod in mods.items():
             bp = bsub.choices[name]

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .options import add_overwrite, nonneg_int, positive_int
+from .options import add_overwrite, add_threads, nonneg_int, positive_int
 
 
 def _band_study(args) -> int:
@@ -98,7 +98,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="3: the representations of Tables 3-4 (default); 2: ours vs four architectures (Table 2)")
     p.add_argument("--precision", default=None, choices=["auto", "fp32", "bf16"],
                    help="override the preset's precision (e.g. bf16 autocast for the paper preset on a CPU)")
-    p.add_argument("--threads", type=positive_int, default=None, help="torch threads per training")
+    add_threads(p, "torch threads per training")
     p.add_argument("--quiet", action="store_true")
     add_overwrite(p)
     p.set_defaults(func=_evaluate)

@@ -8,7 +8,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
+
+#: a value that starts like a negative number (``-5,50``, ``-0.5``, ``-1e3``): argparse takes only a plain
+#: negative number for a value, anything else beginning with ``-`` for an option (and then "expected one argument")
+_NEGATIVE_VALUE = re.compile(r"-\d[\w.,:+=-]*")
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -16,6 +21,13 @@ class OneLineParser(argparse.ArgumentParser):
 
     def error(self, message: str):  # noqa: D401 - argparse API
         self.exit(2, f"spectralmesh: error: {message} (see `{self.prog} --help`)\n")
+
+    def _parse_optional(self, arg_string):  # argparse API: None means "a value, not an option"
+        """``--bands -5,50`` hands ``-5,50`` to ``--bands`` (whose check names the problem), as
+        ``--bands=-5,50`` does, instead of taking it for an unknown option."""
+        if _NEGATIVE_VALUE.fullmatch(arg_string) and not self._has_negative_number_optionals:
+            return None
+        return super()._parse_optional(arg_string)
 
 
 def _int(text: str, lo: int | None, what: str) -> int:
@@ -34,10 +46,6 @@ def positive_int(text: str) -> int:
 
 def nonneg_int(text: str) -> int:
     return _int(text, 0, "an integer >= 0")
-
-
-def any_int(text: str) -> int:
-    return _int(text, None, "an integer")
 
 
 def _float(text: str, ok, what: str) -> float:
@@ -78,8 +86,9 @@ def add_overwrite(p: argparse.ArgumentParser) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace existing output files (default: refuse)")
 
 
-def add_threads(p: argparse.ArgumentParser, default=None) -> None:
-    p.add_argument("--threads", type=positive_int, default=default, help="CPU threads for BLAS and torch")
+def add_threads(p: argparse.ArgumentParser, help: str, default: int | None = None) -> None:
+    """``--threads N`` (an integer >= 1; ``default`` None: the command's own choice), one rule for every command."""
+    p.add_argument("--threads", type=positive_int, default=default, help=help)
 
 
 def warn(msg: str) -> None:

@@ -84,13 +84,11 @@ def _prepare(args) -> int:
     from ..prepare import prepare
     from ..prepared import read_prepared_meta
 
-    if args.k == "auto":
-        from ..workflows import choose_k  # noqa: F401  (registers the validated criterion)
     bands = bands_of(args)
     if args.bands is None and args.k is None:
         args.k = 500
     elif args.bands is not None:
-        args.k = args.bands[-1]
+        args.k = None  # prepare takes k from the band edges (and names --bands in its messages)
     t0 = time.perf_counter()
     out = prepare(args.dataset, args.out, k=args.k, bands=bands, seed=args.seed, solver=args.solver,
                   force=args.force, progress=not args.quiet, overwrite=args.overwrite, use_cache=not args.no_cache,

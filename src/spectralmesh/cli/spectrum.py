@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from .options import add_overwrite, finite_float, nonneg_int, positive_int
+from .options import add_overwrite, add_threads, finite_float, nonneg_int, positive_int
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -29,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="registered meshes (files or folders of .obj/.ply) for the energy plot")
     p.add_argument("--method", default="auto", help="eigen solver: auto, rational, eigsh, dense")
     p.add_argument("--cache", default=None, help="basis cache folder (default: no cache)")
-    p.add_argument("--threads", type=positive_int, default=None, help="BLAS threads for the solver")
+    add_threads(p, "BLAS threads for the solver")
     p.add_argument("--k-energy", type=finite_float, default=0.99, metavar="SHARE",
                    help="mark the smallest k holding this share of the energy, in (0, 1) (default 0.99)")
     p.add_argument("--seed", type=nonneg_int, default=0,

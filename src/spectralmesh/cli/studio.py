@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .options import positive_int
+from .options import add_threads
 
 
 def _port(text: str) -> int:
@@ -105,7 +105,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="an export may replace a file of the same name (default: a new name _2, _3, ...)")
     p.add_argument("--heatmap", action="store_true", help="start with the heat map of the change on")
     p.add_argument("--seed", type=int, default=0, help="seed of samples and band resampling (default 0)")
-    p.add_argument("--threads", type=positive_int, default=1,
-                   help="torch threads for the decoder (default 1: on a shared 2-core machine two threads made "
+    add_threads(p, default=1, help="torch threads for the decoder (default 1: on a shared 2-core machine two threads made "
                         "a decode 2-10x slower whenever another process was busy; see `spectralmesh bench studio`)")
     p.set_defaults(func=run)

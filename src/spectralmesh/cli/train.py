@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from .options import add_overwrite, nonneg_float, nonneg_int, positive_float, positive_int, unit_float
+from .options import add_overwrite, add_threads, nonneg_float, nonneg_int, positive_float, positive_int, unit_float
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -52,7 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="band encoder/decoder architecture (default vcconv, the paper's)")
     p.add_argument("--arch-option", action="append", default=[], metavar="KEY=VALUE",
                    help="an option of the architecture (repeatable; VALUE is JSON, e.g. n_basis=20 or lengths=[9,9,9,9,9])")
-    p.add_argument("--threads", type=positive_int, default=None, help="torch threads (default: torch's choice)")
+    add_threads(p, "torch threads (default: torch's choice)")
     p.add_argument("--nproc", type=positive_int, default=None,
                    help="train data-parallel in this many processes on this machine (torchrun --standalone; for "
                         "several machines run torchrun yourself, see the README)")

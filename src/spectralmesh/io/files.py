@@ -79,7 +79,7 @@ def unique_names(names: Sequence[str]) -> list[str]:
     return out
 
 
-def refuse_inputs(outputs: Iterable[str | Path], inputs: Iterable[str | Path | None]) -> None:
+def refuse_inputs(outputs: Iterable[str | Path], inputs: Iterable[str | Path | None], option: str = "--out") -> None:
     """An input is never an output: refuse (even with ``--overwrite``) any of ``outputs`` that is
     one of ``inputs`` once symlinks and relative paths are resolved (or a hard link to it), naming the file. ``None``
     inputs are skipped; an output may be a file or a directory (``prepare --out`` = its data set)."""
@@ -100,7 +100,7 @@ def refuse_inputs(outputs: Iterable[str | Path], inputs: Iterable[str | Path | N
         if hit is not None:
             same = "" if Path(o) == hit else f" (as {hit})"
             raise SpectralMeshError(f"{o}: is an input of this command{same}; an input is never an output, "
-                                    "even with --overwrite: choose another --out")
+                                    f"even with --overwrite: choose another {option}")
 
 
 def _exists_error(path: Path) -> SpectralMeshError:
@@ -112,7 +112,7 @@ def output_file(path: str | Path, overwrite: bool = False, option: str = "--out"
     """A single output file: its folder may be created; an existing file needs ``overwrite``; one
     of the command's ``inputs`` is refused (:func:`refuse_inputs`)."""
     path = Path(path)
-    refuse_inputs([path], inputs)
+    refuse_inputs([path], inputs, option)
     if path.is_dir():
         raise SpectralMeshError(f"{option} {path}: is a directory, expected a file name")
     if path.exists() and not overwrite:
@@ -126,8 +126,8 @@ def output_file(path: str | Path, overwrite: bool = False, option: str = "--out"
 class OutputDir:
     """The ``--out`` folder of one command.
 
-    ``plan(names, suffix)`` reserves a batch of files (checks names, clashes and existing files
-    before anything is written); ``path(name)`` reserves one. The folder is created on first
+    ``plan(names)`` reserves a batch of files (checks names, clashes and existing files
+    before anything is written); ``check(names)`` checks without reserving. The folder is created on first
     use. With ``overwrite`` existing files may be replaced (never a directory, never one of the
     command's ``inputs``: :func:`refuse_inputs`).
     """
@@ -160,10 +160,6 @@ class OutputDir:
             raise SpectralMeshError(f"{self.option} {self.path}: a parent is not a directory") from None
         return self.path
 
-    def path_for(self, filename: str) -> Path:
-        """Reserve one file name (checked by :func:`safe_name`)."""
-        return self.plan([filename])[0]
-
     def check(self, filenames: Sequence[str]) -> list[Path]:
         """What :meth:`plan` checks, without reserving (a preflight before expensive work)."""
         paths = self._checked(filenames)
@@ -181,7 +177,7 @@ class OutputDir:
         if dup:
             raise SpectralMeshError(f"{self.option} {self.path}: output name {sorted(dup)[0]!r} used twice")
         paths = [self.path / n for n in names]
-        refuse_inputs(paths, self.inputs)
+        refuse_inputs(paths, self.inputs, self.option)
         for p in paths:
             if p.is_dir():
                 raise SpectralMeshError(f"{p}: is a directory; cannot write a file there")

@@ -143,6 +143,10 @@ class ValidatedCriterion(KCriterion):
         st = options["steps"]
         if st is not None and (isinstance(st, bool) or not isinstance(st, int) or st < 1):
             raise SpectralMeshError(f"{option_flag('steps')} {st!r}: must be a positive integer")
+        if st is not None and PRESETS[options["preset"]].epochs == 0:  # a closed-form preset: no optimiser steps
+            raise SpectralMeshError(f"{option_flag('steps')} {st}: the {options['preset']} {option_flag('preset')} is "
+                                    f"fitted in closed form, it takes no optimiser steps (give a network "
+                                    f"{option_flag('preset')} such as quick)")
 
     def choose(self, ctx: KContext, options: dict) -> KChoice:
         if not ctx.split["val"]:

@@ -13,8 +13,9 @@ their defaults), optionally :meth:`KCriterion.check` (refuse bad values, one lin
 option) and :meth:`KCriterion.choose` (the context -> a :class:`KChoice`: k, the one line saying
 why, and the curve it was read from, recorded in prepared.json). The spectral criteria
 (``energy``, ``knee``) are registered by :mod:`spectralmesh.spectral.k_criteria`; ``validated``
-lives above training and registers itself when :mod:`spectralmesh.workflows.choose_k` is imported
-(the command line does).
+lives above training (:mod:`spectralmesh.workflows.choose_k`) and is declared there
+(:meth:`~spectralmesh.registry.Registry.declare`): imported on its first lookup, so
+``prepare(k="auto", k_criterion="validated")`` takes it from Python too.
 
 Options common to every criterion: ``k_max``, the largest k considered (default
 ``min(1000, N - 1)``; the energy curve E(k) is computed for k = 1..k_max).
@@ -52,8 +53,7 @@ def get_k_criterion(name: str) -> "KCriterion":
     cls = K_CRITERIA.find(name)
     if cls is None:
         known = ", ".join(K_CRITERIA.names())
-        hint = "" if "validated" in K_CRITERIA else " (validated: import spectralmesh.workflows.choose_k)"
-        raise SpectralMeshError(f"--k-criterion {name!r}: unknown k criterion (choose from {known}){hint}")
+        raise SpectralMeshError(f"--k-criterion {name!r}: unknown k criterion (choose from {known})")
     return cls()
 
 
