@@ -12,6 +12,7 @@ writes nothing at all.
 from __future__ import annotations
 
 import os
+import sys
 import threading
 from contextlib import contextmanager
 from pathlib import Path
@@ -81,21 +82,41 @@ def deferred_writes(commit: bool = True) -> Iterator[None]:
                 _write(path, writer)
 
 
+def _unreadable() -> tuple[type[BaseException], ...]:
+    """What a loader raises for an entry that cannot be read (truncated, corrupt, another format):
+    the package's one-line errors, OS errors, malformed JSON or a missing field, and the
+    safetensors library's own error. Anything else is a fault of the loader and propagates."""
+    from safetensors import SafetensorError
+
+    from .errors import SpectralMeshError
+
+    return SpectralMeshError, OSError, ValueError, KeyError, SafetensorError
+
+
+def _say(msg: str) -> None:
+    print(f"spectralmesh: warning: {msg}", file=sys.stderr, flush=True)
+
+
 def cached(path: Path, build: Callable[[], T], load: Callable[[Path], T], save: Callable[[T, Path], None],
-           valid: Callable[[T], bool] = lambda _: True, use_cache: bool = True) -> T:
+           valid: Callable[[T], bool] = lambda _: True, use_cache: bool = True,
+           say: Callable[[str], None] = _say) -> T:
     """The artefact at ``path`` if it loads and is ``valid``, else ``build()`` stored there (:func:`store`).
 
-    A corrupt or mismatching entry is rebuilt (and replaced); a cache that cannot be written
-    (read-only, full) still returns the built artefact. ``use_cache=False`` builds and touches
-    nothing.
+    A corrupt or mismatching entry is rebuilt (and replaced), saying so in one line that names the
+    entry and why (``say``: a warning on stderr); a loader error that is not about the file
+    (:func:`_unreadable`) propagates. A cache that cannot be written (read-only, full) still returns
+    the built artefact. ``use_cache=False`` builds and touches nothing.
     """
     if use_cache and path.is_file():
         try:
             art = load(path)
+        except _unreadable() as e:
+            say(f"cache entry {path} cannot be read ({str(e).splitlines()[0] if str(e) else type(e).__name__}); "
+                "rebuilding it")
+        else:
             if valid(art):
                 return art
-        except Exception:  # corrupt entry: rebuilt below
-            pass
+            say(f"cache entry {path} was made from other inputs; rebuilding it")
     art = build()
     if use_cache:
         store(path, lambda p: save(art, p))

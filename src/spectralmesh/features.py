@@ -21,6 +21,20 @@ import numpy as np
 from .errors import SpectralMeshError
 
 
+def check_edges(edges: Sequence[int], where: str = "band edges") -> list[int]:
+    """``edges`` as ints if they are strictly ascending positive eigenvector counts (the one rule
+    for ``prepare --bands``, ``evaluate --ks/--bands`` and :meth:`BandSpec.at_edges`); else one line
+    starting with ``where`` (an option, a file)."""
+    try:
+        out = [int(e) for e in edges]
+    except (TypeError, ValueError):
+        out = None
+    if (not out or any(isinstance(e, bool) for e in edges) or out != [e for e in edges] or out[0] < 1
+            or any(b <= a for a, b in zip(out, out[1:]))):
+        raise SpectralMeshError(f"{where}: must be strictly ascending positive eigenvector counts, got {list(edges)}")
+    return out
+
+
 @dataclass(frozen=True)
 class BandSpec:
     """One frequency band: name, representation name, eigenvector range [k_start, k_stop)."""
@@ -68,9 +82,7 @@ class BandSpec:
         ``default_high`` if it is the top band, else ``default_below``. One edge is the two bands
         of :meth:`default`.
         """
-        edges = [int(e) for e in edges]
-        if not edges or edges[0] < 1 or any(b <= a for a, b in zip(edges, edges[1:])):
-            raise SpectralMeshError(f"band edges must be ascending positive eigenvector counts, got {edges}")
+        edges = check_edges(edges)
         names = BandSpec.names_for(len(edges) + 1)
         reps = dict(representations or {})
         unknown = [b for b in reps if b not in names]
@@ -87,16 +99,34 @@ class BandSpec:
         return [BandSpec("full", representation, 0, None)]
 
 
-def _check_bands(bands: Sequence[BandSpec]) -> None:
+def check_bands(bands: Sequence[BandSpec], where: str | Path | None = None) -> None:
+    """Unique names, and ranges that tile the spectrum [0, N) without gaps or overlaps; an error
+    names ``where`` (the file the bands came from) when given."""
+    at = f"{where}: " if where is not None else ""
     names = [b.name for b in bands]
     if len(set(names)) != len(names):
-        raise SpectralMeshError(f"band names must be unique, got {names}")
+        raise SpectralMeshError(f"{at}band names must be unique, got {names}")
     ranges = sorted((b.k_start, b.k_stop if b.k_stop is not None else np.inf) for b in bands)
     if ranges[0][0] != 0 or ranges[-1][1] != np.inf:
-        raise SpectralMeshError("bands must cover the spectrum from eigenvector 0 to the end")
+        raise SpectralMeshError(f"{at}bands must cover the spectrum from eigenvector 0 to the end")
     for (a0, a1), (b0, b1) in zip(ranges, ranges[1:]):
         if a1 != b0:
-            raise SpectralMeshError(f"bands must tile the spectrum without gaps/overlaps: {ranges}")
+            raise SpectralMeshError(f"{at}bands must tile the spectrum without gaps/overlaps: {ranges}")
+
+
+def check_basis_covers(bands: Sequence[BandSpec], basis, where: str | Path | None = None,
+                       bands_from: str | Path | None = None) -> None:
+    """The basis holds every eigenvector the band cuts use (the basis file ``where``, the bands' file
+    ``bands_from``, named when given)."""
+    cuts, _ = cuts_of(bands)
+    if not cuts:
+        return
+    at = f"{where}: " if where is not None else ""
+    if basis is None:
+        raise SpectralMeshError(f"{at}a spectral basis is needed for more than one band")
+    if basis.U.shape[1] < cuts[-1]:
+        of = f" of {bands_from}" if bands_from is not None else ""
+        raise SpectralMeshError(f"{at}basis has {basis.U.shape[1]} vectors, the band cuts{of} need {cuts[-1]}")
 
 
 def cuts_of(bands: Sequence[BandSpec]) -> tuple[list[int], list[str]]:
@@ -116,7 +146,7 @@ class FeaturePipeline:
                  representations: dict | None = None):
         from .geometry.alignment import Frame
 
-        _check_bands(bands)
+        check_bands(bands)
         if not isinstance(frame, Frame):
             raise SpectralMeshError(f"FeaturePipeline needs a Frame, got {type(frame).__name__}")
         self.bands = list(bands)
@@ -124,10 +154,7 @@ class FeaturePipeline:
         self.frame = frame
         self.mean = np.asarray(frame.mean, dtype=np.float64)
         self.cuts, self._freq_order = cuts_of(self.bands)
-        if self.cuts and basis is None:
-            raise SpectralMeshError("a spectral basis is needed for more than one band")
-        if self.cuts and basis.U.shape[1] < self.cuts[-1]:
-            raise SpectralMeshError(f"basis has {basis.U.shape[1]} vectors, band cuts need {self.cuts[-1]}")
+        check_basis_covers(self.bands, basis)
         self.basis = basis
         self.reps = dict(representations or {})
         self._splitter = None
@@ -287,6 +314,7 @@ class FeaturePipeline:
             bands = [BandSpec(**b) for b in bands_doc]
         except TypeError as e:
             raise SpectralMeshError(f"{pj}: field 'bands' malformed ({e})") from None
+        check_bands(bands, pj)
         t = read_tensors(folder / "template.safetensors", required=("faces", "mean"))
         basis = None
         if field(doc, "basis", "dict", pj, required=False, nullable=True):
@@ -294,6 +322,7 @@ class FeaturePipeline:
 
             b = read_tensors(folder / "basis.safetensors", required=("U", "eigenvalues", "mass"))
             basis = SpectralBasis(U=b["U"], eigenvalues=b["eigenvalues"], mass=b["mass"])
+        check_basis_covers(bands, basis, folder / "basis.safetensors" if basis is not None else pj, pj)
         size_range = frame_doc.get("size_range", [1.0, 1.0])
         frame = Frame(mean=np.asarray(t["mean"], np.float64), scale=float(scale),
                       size_range=(float(size_range[0]), float(size_range[1])),

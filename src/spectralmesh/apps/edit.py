@@ -7,8 +7,9 @@ from ..errors import SpectralMeshError
 from .model import MeshModel
 
 
-def parse_assignments(text: str | None) -> dict[int, float]:
-    """'0=1.5,3=-2' -> {0: 1.5, 3: -2.0} (latent dimension indices of the band's flat code)."""
+def parse_assignments(text: str | None, flag: str = "--set") -> dict[int, float]:
+    """'0=1.5,3=-2' -> {0: 1.5, 3: -2.0} (latent dimension indices of the band's flat code); errors
+    name ``flag``, the option that gave ``text``."""
     out: dict[int, float] = {}
     if not text:
         return out
@@ -17,16 +18,16 @@ def parse_assignments(text: str | None) -> dict[int, float]:
         if not part:
             continue
         if "=" not in part:
-            raise SpectralMeshError(f"bad assignment {part!r}: use DIM=VALUE, e.g. 0=1.5,3=-2")
+            raise SpectralMeshError(f"{flag} {part!r}: bad assignment, use DIM=VALUE, e.g. 0=1.5,3=-2")
         k, v = part.split("=", 1)
         try:
             dim, val = int(k), float(v)
         except ValueError:
-            raise SpectralMeshError(f"bad assignment {part!r}: DIM must be an integer and VALUE a number") from None
+            raise SpectralMeshError(f"{flag} {part!r}: bad assignment, DIM must be an integer and VALUE a number") from None
         if not np.isfinite(val) or abs(val) > 1e3:
-            raise SpectralMeshError(f"bad assignment {part!r}: VALUE must be a finite number within +-1000")
+            raise SpectralMeshError(f"{flag} {part!r}: bad assignment, VALUE must be a finite number within +-1000")
         if dim in out:
-            raise SpectralMeshError(f"bad assignment {part!r}: dimension {dim} given twice")
+            raise SpectralMeshError(f"{flag} {part!r}: bad assignment, dimension {dim} given twice")
         out[dim] = val
     return out
 
@@ -47,10 +48,11 @@ def edit_codes(model: MeshModel, codes: dict[str, np.ndarray], band: str, set_di
     if n < 1:
         raise SpectralMeshError(f"--n {n}: need at least one edit")
     d = model.code_size(band)
-    for dims in (set_dims or {}, add_dims or {}):
+    for flag, dims in (("--set", set_dims or {}), ("--add", add_dims or {})):
         bad = [k for k in dims if not 0 <= k < d]
         if bad:
-            raise SpectralMeshError(f"latent dimension(s) {bad} outside 0..{d - 1} of band {band!r}")
+            raise SpectralMeshError(f"{flag}: latent dimension(s) {bad} outside 0..{d - 1} of band {band!r} "
+                                    f"(its code has {d} dimensions)")
     base = {b: np.repeat(np.asarray(v[:1]), n, axis=0) for b, v in codes.items()}
     new = base[band].copy()
     if resample:

@@ -26,13 +26,17 @@ def check_weights(model: MeshModel, weights: dict[str, float], flag: str = "--we
     return out
 
 
+def encode_pair(model: MeshModel, A: np.ndarray, B: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """The codes of A and of B ({band: (1, d)} each), encoded in one batch: the two ends of eq. 10."""
+    codes = model.encode(np.stack([A, B]))
+    return {b: v[:1] for b, v in codes.items()}, {b: v[1:] for b, v in codes.items()}
+
+
 def blend(model: MeshModel, A: np.ndarray, B: np.ndarray, weight_sets: list[dict[str, float]]) -> np.ndarray:
     """Eq. 10 with one weight per band: for each weight set, Z_b = (1 - w_b) Z_b(A) + w_b Z_b(B)
     decoded (model frame, (len(weight_sets), N, 3)); bands not named keep A's code."""
     ws = [check_weights(model, w) for w in weight_sets]
-    codes = model.encode(np.stack([A, B]))
-    c1 = {b: v[:1] for b, v in codes.items()}
-    c2 = {b: v[1:] for b, v in codes.items()}
+    c1, c2 = encode_pair(model, A, B)
     mixed = [interpolate_codes(c1, c2, w) for w in ws]
     return model.decode({b: np.concatenate([m[b] for m in mixed]) for b in model.bands})
 
@@ -58,9 +62,7 @@ def interpolation_grid(model: MeshModel, A: np.ndarray, B: np.ndarray, steps: in
     if high not in model.bands or low not in model.bands:
         raise SpectralMeshError(f"model bands are {model.bands}; interpolation needs {high!r} and {low!r}")
     held = check_weights(model, others or {})
-    codes = model.encode(np.stack([A, B]))
-    c1 = {b: v[:1] for b, v in codes.items()}
-    c2 = {b: v[1:] for b, v in codes.items()}
+    c1, c2 = encode_pair(model, A, B)
     batch = {b: [] for b in model.bands}
     for beta in betas:
         for alpha in alphas:

@@ -15,7 +15,9 @@ here scores exactly as in ``evaluate``. ``mode="auto"`` (default) aligns a mesh 
 (other units) by a similarity transform and maps results back to its own units; what no
 alignment can fix (a mirror image, a stray vertex) is refused first (:meth:`MeshModel.check_inputs`).
 :meth:`MeshModel.load` refuses a config.json whose bands are not the prepared pipeline's (in its
-order); ``load_model`` refuses weights that do not fit the config, naming the first tensor.
+order) and a model directory whose files disagree (:func:`check_folder_agrees`: band edges of the
+pipeline, prepared.json and config.json; code statistics of every band); ``load_model`` refuses
+weights that do not fit the config, naming the first tensor.
 """
 from __future__ import annotations
 
@@ -68,6 +70,65 @@ def _check_bands_match(path: Path, net, pipe: FeaturePipeline) -> None:
                                     f"{rep.name!r} has {rep.channels} ({pj})")
 
 
+def _band_words(table: list[tuple]) -> str:
+    """``high [30, N), mid [10, 30), low [0, 10)`` of (name, representation, k_start, k_stop) rows."""
+    return ", ".join(f"{n} [{a}, {'N' if b is None else b})" + (f" {r}" if r else "") for n, r, a, b in table)
+
+
+def _table_of(docs: list, with_repr: bool = True) -> list[tuple] | None:
+    """(name, representation, k_start, k_stop) of a JSON band list, None where it lacks the edges
+    (models trained before they were recorded)."""
+    if not all(isinstance(b, dict) and "k_start" in b and "name" in b for b in docs):
+        return None
+    return [(b["name"], b.get("representation") if with_repr else None, b["k_start"], b.get("k_stop")) for b in docs]
+
+
+def check_folder_agrees(path: Path, net, pipe: FeaturePipeline) -> dict | None:
+    """The files of a model directory describe one model (issue 29): the bands of its pipeline
+    (``prepared/pipeline.json``: names, representations, eigenvector ranges) are those of its
+    ``prepared/prepared.json`` and of the data the network was trained on (``config.json``'s
+    ``data.bands``), and ``codes.safetensors`` (when there) holds the code statistics of every band
+    and no other, each of the band's code size. A disagreement names both files. Returns the code
+    statistics (None for a model from before them)."""
+    from ..io.files import read_json
+    from ..train.artefact import read_code_stats
+
+    cfg, pdir = path / "config.json", Path(net.prepared_dir)
+    pj, meta = pdir / "pipeline.json", pdir / "prepared.json"
+    mine = [(b.name, b.representation, b.k_start, b.k_stop) for b in pipe.bands]
+    others = []
+    if meta.is_file():
+        doc = read_json(meta, "prepared.json")
+        others.append((meta, _table_of(doc.get("bands", []) if isinstance(doc, dict) else [])))
+    data = net.config.get("data")
+    if isinstance(data, dict) and isinstance(data.get("bands"), list):
+        others.append((cfg, _table_of(data["bands"])))
+    for where, theirs in others:
+        if theirs is not None and theirs != mine:
+            raise SpectralMeshError(f"{pj}: bands {_band_words(mine)} disagree with {where}: {_band_words(theirs)} "
+                                    "(a model directory holds one model: retrain, or restore the file)")
+    codes = path / "codes.safetensors"
+    stats = read_code_stats(path)
+    if stats is None:
+        return  # a model from before the code statistics: sample draws from the prior
+    missing = [b for b in net.bands if b not in stats]
+    if missing:
+        raise SpectralMeshError(f"{codes}: no code statistics of band {missing[0]!r} of {cfg} (bands "
+                                f"{', '.join(net.bands)}; has {', '.join(sorted(stats)) or 'none'})")
+    extra = sorted(set(stats) - set(net.bands))
+    if extra:
+        raise SpectralMeshError(f"{codes}: code statistics of band {extra[0]!r}, which {cfg} does not have (bands "
+                                f"{', '.join(net.bands)})")
+    n_lat, _ = net.latent_shape
+    for b, (mean, cov) in stats.items():
+        sl = net.latent_slices[b]
+        d = n_lat * (sl.stop - sl.start)
+        if tuple(mean.shape) != (d,) or tuple(cov.shape) != (d, d):
+            raise SpectralMeshError(f"{codes}: code statistics of band {b!r} are {tuple(mean.shape)} / "
+                                    f"{tuple(cov.shape)}, its code in {cfg} has {d} dimensions")
+    return stats
+
+
 class MeshModel:
     """Network + feature pipeline. Codes are flattened per band: {band: (B, n_latent * c_band)}."""
 
@@ -88,7 +149,10 @@ class MeshModel:
         net = load_model(path, device=device)
         pipe = FeaturePipeline.load(net.prepared_dir)
         _check_bands_match(path, net, pipe)
-        return cls(net, pipe, path)
+        stats = check_folder_agrees(path, net, pipe)
+        model = cls(net, pipe, path)
+        model._code_stats = stats or {}
+        return model
 
     # ---------------------------------------------------------------- facts
     @property
@@ -124,7 +188,8 @@ class MeshModel:
 
     def code_distribution(self, band: str) -> tuple[np.ndarray, np.ndarray] | None:
         """(mean (d,), covariance (d, d)) of the training meshes' codes of ``band``, or None for
-        models trained before it was stored (``sample`` then draws from the prior N(0, I))."""
+        models trained before they were stored (``sample`` then draws from the prior N(0, I));
+        :meth:`load` has checked that every band has them or none does."""
         if self._code_stats is None:
             from ..train.artefact import read_code_stats
 

@@ -16,6 +16,8 @@ from ..errors import SpectralMeshError
 from .options import add_overwrite, at_least_two, nonneg_int, positive_int, warn
 
 FRAMES = ("input", "data", "model")
+#: ``interpolate --steps`` without a value: a 5 x 5 grid
+GRID_STEPS = 5
 
 
 def _load(args):
@@ -179,9 +181,12 @@ def _interpolate(args) -> int:
 
     model = _load(args)
     if args.weights:
-        if args.render:
-            raise SpectralMeshError("--render: draws the alpha x beta grid, not --weights meshes")
+        for flag, given in (("--render", args.render), ("--steps", args.steps is not None)):
+            if given:
+                raise SpectralMeshError(f"{flag}: belongs to the alpha x beta grid, not to --weights meshes "
+                                        "(one mesh per weight set)")
         return _blend(args, model)
+    args.steps = args.steps or GRID_STEPS
     P, names = _read_meshes([args.a, args.b], model)
     A, pose = _align(model, P, names, args.align)
     out = _outdir(args)
@@ -220,7 +225,7 @@ def _edit(args) -> int:
 
     if not (args.set or args.add or args.resample):
         raise SpectralMeshError("nothing to edit: give --set, --add or --resample")
-    set_dims, add_dims = parse_assignments(args.set), parse_assignments(args.add)
+    set_dims, add_dims = parse_assignments(args.set, "--set"), parse_assignments(args.add, "--add")
     model = _load(args)
     P, names = _read_meshes([args.mesh], model)
     n = args.n if args.resample else 1
@@ -255,7 +260,7 @@ def _sample(args) -> int:
     meshes, words = _to_frame(model, S, args.frame, None if pose is None else pose.repeat(len(S)))
     out.mkdir()
     _write_all(out, out_names, meshes, model.faces, args.format)
-    src = "the prior N(0, I)" if args.prior or model.code_distribution(model.bands[0]) is None else \
+    src = "the prior N(0, I)" if args.prior or model.code_distribution(args.band or model.bands[0]) is None else \
         "the training codes' Gaussian"
     print(f"wrote {len(S)} samples (codes from {src}; {words}) to {out.path}")
     return 0
@@ -343,7 +348,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     align_opt(p)
     p.add_argument("a")
     p.add_argument("b")
-    p.add_argument("--steps", type=at_least_two, default=5)
+    p.add_argument("--steps", type=at_least_two, default=None,
+                   help=f"values of alpha and of beta in the grid, and eq. 11 meshes (default {GRID_STEPS}; not with "
+                        "--weights)")
     p.add_argument("--render", action="store_true", help="also render the grid to grid.png")
     p.add_argument("--weights", type=band_weights, action="append", default=None, metavar="BAND=W,...",
                    help="instead of the grid: one mesh with these per-band weights of B's code (eq. 10 with a "

@@ -24,9 +24,13 @@ def band_edges(text: str) -> list[int]:
         edges = [positive_int(t) for t in parts]
     except argparse.ArgumentTypeError:
         raise argparse.ArgumentTypeError(f"must be ascending integers >= 1 separated by commas, got {text!r}") from None
-    if any(b <= a for a, b in zip(edges, edges[1:])):
-        raise argparse.ArgumentTypeError(f"edges must be strictly ascending, got {text!r}")
-    return edges
+    from ..errors import SpectralMeshError
+    from ..features import check_edges
+
+    try:
+        return check_edges(edges, "edges")
+    except SpectralMeshError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def band_reprs(text: str) -> dict[str, str]:

@@ -64,6 +64,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def check_architecture(args: argparse.Namespace) -> None:
+    """What the preset and the options make together, refused naming the option (before any work):
+    the ``linear`` architecture without the linear path it consists of, and a network architecture
+    asked of a run that trains nothing (``--preset pca``: 0 epochs, its parameters would be stored
+    untrained beside a model that is the plain PCA)."""
+    from ..errors import SpectralMeshError
+    from ..train.presets import DEFAULT_PRESET, get_preset
+
+    pst = get_preset(args.preset or DEFAULT_PRESET)
+    arch = args.arch or pst.architecture
+    linear = pst.linear_path if args.linear_path is None else args.linear_path
+    if arch == "linear" and not linear:
+        if args.linear_path is False:
+            whose = "--arch linear" if args.arch else f"preset {pst.name}'s architecture, linear,"
+            raise SpectralMeshError(f"--no-linear-path: {whose} is the linear path alone; leave the linear path on")
+        raise SpectralMeshError(f"--arch linear: the linear path alone, but preset {pst.name} has no linear path "
+                                "(add --linear-path)")
+    epochs = pst.epochs if args.epochs is None else args.epochs
+    trains = args.steps is not None or (args.epochs is None and pst.steps is not None) or bool(epochs)
+    if args.arch is not None and args.arch != "linear" and not trains:
+        raise SpectralMeshError(f"--arch {args.arch}: preset {pst.name} trains nothing (0 epochs), so the {args.arch} "
+                                f"network would be stored untrained; give --epochs or --steps to train it, or leave "
+                                "--arch out")
+
+
 def run(args: argparse.Namespace) -> int:
     from ..errors import SpectralMeshError
     from ..train.loop import train
@@ -87,6 +112,8 @@ def run(args: argparse.Namespace) -> int:
         return distributed.launch(argv, args.nproc)
     if args.resume and args.overwrite:
         raise SpectralMeshError("--resume and --overwrite exclude each other")
+    if not args.resume:
+        check_architecture(args)
     arch_options = None
     if args.arch_option:
         import json

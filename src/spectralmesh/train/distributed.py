@@ -133,11 +133,16 @@ def finish(info: DistInfo) -> None:
 def cores_for_process(info: DistInfo) -> int:
     """CPU cores this process may use: its affinity mask, shared by the local ranks (the
     training itself shares them dynamically with :class:`~spectralmesh.train.cores.CoreShare`)."""
-    try:
-        n = len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        n = os.cpu_count() or 1
-    return max(1, n // max(1, info.local_world))
+    from .cores import _affinity  # the one count of the cores a process may use
+
+    return max(1, len(_affinity()) // max(1, info.local_world))
+
+
+def machine_line() -> str:
+    """``x86_64, 2 cores``: the machine and the cores this process may use, as results files record it."""
+    import platform
+
+    return f"{platform.machine()}, {cores_for_process(SINGLE)} cores"
 
 
 def launch(argv: list[str], nproc: int) -> int:

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 import time
 from pathlib import Path
@@ -104,6 +103,7 @@ def run_config(name: str, data: str | Path, work: str | Path, results: str | Pat
     """Prepare (cached), train and score configuration ``name``; writes ``<results>/<name>.json``."""
     from ..apps.model import MeshModel
     from ..io.files import write_json
+    from ..train.distributed import machine_line
     from ..train.loop import train
 
     if name not in CONFIGS:
@@ -122,7 +122,7 @@ def run_config(name: str, data: str | Path, work: str | Path, results: str | Pat
     model = MeshModel.load(work / "runs" / name)
     doc = {"name": name, "what": what, "high": high, "preset": model.net.config.get("preset_description", preset),
            "gamma": gamma, "seed": seed, "precision": model.net.config.get("training", {}).get("precision"),
-           "train_seconds": t_train, "machine": f"{platform.machine()}, {_cores()} cores",
+           "train_seconds": t_train, "machine": machine_line(),
            **score_run(name, data, work)}
     results.mkdir(parents=True, exist_ok=True)
     write_json(results / f"{name}.json", doc)
@@ -234,12 +234,6 @@ def dr_linear_diagnostic(data: str | Path, work: str | Path, results: str | Path
     Path(results).mkdir(parents=True, exist_ok=True)
     write_json(Path(results) / "dr_linear.json", out)
     return out
-
-
-def _cores() -> int:
-    import os
-
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def write_docs(results: str | Path, files: list[str | Path], root: str | Path = ".") -> list[Path]:

@@ -72,11 +72,12 @@ def set_name(edges: Sequence[int], latent_channels: int | None = None) -> str:
 
 
 def check_band_sets(band_sets: Sequence[Sequence[int]], flag: str = "--bands") -> list[list[int]]:
+    """Each set's edges by :func:`spectralmesh.features.check_edges`, no set twice, at least one."""
+    from ..features import check_edges
+
     out = []
     for s in band_sets:
-        edges = [int(e) for e in s]
-        if not edges or edges[0] < 1 or any(b <= a for a, b in zip(edges, edges[1:])):
-            raise SpectralMeshError(f"{flag}: band edges must be ascending positive integers, got {list(s)}")
+        edges = check_edges(s, f"{flag} band edges")
         if edges in out:
             raise SpectralMeshError(f"{flag}: band set {','.join(map(str, edges))} given twice")
         out.append(edges)
@@ -231,6 +232,19 @@ def _f(x, nd=3) -> str:
     return "–" if x is None else f"{x:.{nd}f}"
 
 
+def _swap_header(groups: Sequence[str], lead: str, lead_cols: int) -> list[str]:
+    """The header of a band-swap table (``lead``: the first columns, ``lead_cols`` of them)."""
+    return [f"| {lead} | " + " | ".join(groups) + " | unexplained | oracle: " + " | ".join(groups) + " | unexplained |",
+            "|" + "---|" * lead_cols + "---|" * (2 * len(groups) + 2)]
+
+
+def _swap_cells(m: dict, band: str) -> str:
+    """One band's shares of a band-swap matrix ``m`` (model, then oracle) as table cells."""
+    gs = list(m["groups"]) + ["unexplained"]
+    return (" | ".join(_f(m["share"][band][g]) for g in gs) + " | "
+            + " | ".join(_f(m["oracle_share"][band][g]) for g in gs) + " |")
+
+
 def report_markdown(summary: dict) -> str:
     lines = [f"# Band partitions on {summary['dataset']}", "", summary["metrics"], "",
              "| band set | bands | preset | L1 | DAME* | \\|Δθ\\| | tau (high → detail) |", "|---|---|---|---|---|---|---|"]
@@ -246,13 +260,9 @@ def report_markdown(summary: dict) -> str:
                   "along none of them.", ""]
         for r in summary["rows"]:
             m = r["swap"]
-            gs = m["groups"]
-            lines += [f"### {r['preset']} {r['name']} ({m['n']} test pairs)", "",
-                      "| band | " + " | ".join(gs) + " | unexplained | oracle: " + " | ".join(gs) + " | unexplained |",
-                      "|---|" + "---|" * (2 * len(gs) + 2)]
+            lines += [f"### {r['preset']} {r['name']} ({m['n']} test pairs)", "", *_swap_header(m["groups"], "band", 1)]
             for b in m["bands"]:
-                lines.append(f"| {b} | " + " | ".join(_f(m["share"][b][g]) for g in gs + ["unexplained"]) + " | "
-                             + " | ".join(_f(m["oracle_share"][b][g]) for g in gs + ["unexplained"]) + " |")
+                lines.append(f"| {b} | " + _swap_cells(m, b))
             lines.append("")
     for f in summary.get("figures", []):
         lines += ["", f"![]({f})"]
@@ -293,15 +303,11 @@ def doc_table(folder: Path | Sequence[Path], part: str = "quality", presets: Seq
     if part == "swaps":
         if not multi:
             raise SpectralMeshError(f"{folders[0]}: no band swaps (not an ict-multi data set)")
-        gs = rows[0]["swap"]["groups"]
-        out = ["| band set | code size | preset | band swapped | " + " | ".join(gs) + " | unexplained | oracle: "
-               + " | ".join(gs) + " | unexplained |", "|---|---|---|---|" + "---|" * (2 * len(gs) + 2)]
+        out = _swap_header(rows[0]["swap"]["groups"], "band set | code size | preset | band swapped", 4)
         for r in rows:
             m = r["swap"]
             code = " + ".join(str(r["code_sizes"][b]) for b in r["bands"])
             for b in m["bands"]:
-                out.append(f"| {','.join(map(str, r['band_set']))} | {code} | {r['preset']} | {b} | "
-                           + " | ".join(_f(m["share"][b][g]) for g in gs + ["unexplained"]) + " | "
-                           + " | ".join(_f(m["oracle_share"][b][g]) for g in gs + ["unexplained"]) + " |")
+                out.append(f"| {','.join(map(str, r['band_set']))} | {code} | {r['preset']} | {b} | " + _swap_cells(m, b))
         return "\n".join(out) + "\n"
     raise SpectralMeshError(f"bands: part={part!r} is not quality or swaps")

@@ -188,16 +188,14 @@ def measure(data: str | Path, work: str | Path, results: str | Path, sweep: list
     the other, into ``work/<criterion>``); the k each chose, the validated sweep's scores, E(k) at the
     sweep's ks and the wall times, written to ``results`` (JSON). Every prepare recomputes (``force``);
     bases come from the basis cache ($SPECTRALMESH_CACHE) when an earlier run left them there."""
-    import os
-    import platform
-
     from ..io.files import write_json
     from ..prepare import prepare
+    from ..train.distributed import machine_line
     from ..prepared import read_prepared_meta
 
     data, work = Path(data), Path(work)
     doc: dict = {"data": str(data), "k_max": k_max, "energy_share": energy,
-                 "machine": f"{platform.machine()}, {len(os.sched_getaffinity(0))} cores", "criteria": {},
+                 "machine": machine_line(), "criteria": {},
                  "command": " ".join(["python -m spectralmesh.workflows.choose_k measure --data", str(data),
                                       "--work", str(work), "--results", str(results)]
                                      + (["--sweep", ",".join(map(str, sweep))] if sweep else [])
