@@ -21,17 +21,18 @@ import numpy as np
 from .errors import SpectralMeshError
 
 
-def check_edges(edges: Sequence[int], where: str = "band edges") -> list[int]:
+def check_edges(edges: Sequence[int], where: str | None = "band edges") -> list[int]:
     """``edges`` as ints if they are strictly ascending positive eigenvector counts (the one rule
     for ``prepare --bands``, ``evaluate --ks/--bands`` and :meth:`BandSpec.at_edges`); else one line
-    starting with ``where`` (an option, a file)."""
+    starting with ``where`` (an option, a file; None: the caller names it)."""
     try:
         out = [int(e) for e in edges]
     except (TypeError, ValueError):
         out = None
     if (not out or any(isinstance(e, bool) for e in edges) or out != [e for e in edges] or out[0] < 1
             or any(b <= a for a, b in zip(out, out[1:]))):
-        raise SpectralMeshError(f"{where}: must be strictly ascending positive eigenvector counts, got {list(edges)}")
+        at = f"{where}: " if where else ""
+        raise SpectralMeshError(f"{at}must be strictly ascending positive eigenvector counts, got {list(edges)}")
     return out
 
 

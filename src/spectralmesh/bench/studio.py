@@ -84,14 +84,17 @@ class PageClient:
                    "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 0.0, 1.0]})
 
     def _drain(self) -> None:
+        from websockets.exceptions import ConnectionClosed
+
         try:
             for raw in self.ws:
                 self.frames += 1
                 if self.mesh_name is not None and self._carries_mesh(raw):
                     self.got.set()
-        except Exception:
+        except (ConnectionClosed, OSError):  # the server went away: the end of the stream, not a fault
             pass
-        self.closed = True
+        finally:
+            self.closed = True
 
     def _carries_mesh(self, raw) -> bool:
         if not isinstance(raw, bytes) or len(raw) < 16:
@@ -110,9 +113,11 @@ class PageClient:
         self.ws.send(self._encode(msg))
 
     def close(self) -> None:
+        from websockets.exceptions import ConnectionClosed
+
         try:
             self.ws.close()
-        except Exception:
+        except (ConnectionClosed, OSError):  # already closed by the server
             pass
 
 

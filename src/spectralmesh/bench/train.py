@@ -15,6 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from ..errors import SpectralMeshError
 from .common import record
 
 
@@ -41,7 +42,7 @@ def _template():
 
         V, F = load_template()
         return V, F, "ICT head template"
-    except Exception:  # no ICT data: an icosphere of similar size
+    except (SpectralMeshError, OSError):  # no ICT data: an icosphere of similar size (the record says so)
         import trimesh
 
         s = trimesh.creation.icosphere(5)

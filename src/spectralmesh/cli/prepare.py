@@ -28,7 +28,7 @@ def band_edges(text: str) -> list[int]:
     from ..features import check_edges
 
     try:
-        return check_edges(edges, "edges")
+        return check_edges(edges, None)
     except SpectralMeshError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
 

@@ -284,8 +284,9 @@ class Studio:
                 log.error("studio: %s failed: %s: %s", what, type(e).__name__, str(e).splitlines()[0] if str(e) else "")
                 try:
                     self._resync()
-                except Exception:
-                    pass
+                except Exception as e2:  # the page may now disagree with the state: say so, keep serving
+                    log.error("studio: resync after the failed %s failed too: %s: %s", what, type(e2).__name__,
+                              str(e2).splitlines()[0] if str(e2) else "")
 
         if hasattr(handle, "on_click"):
             handle.on_click(cb)
