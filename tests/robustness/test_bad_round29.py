@@ -61,6 +61,26 @@ def bench_json_is_the_benchmarks_input(w):
                  str(d / "split.json")], says=(str(d / "split.json"), "is an input", "--json"))
 
 
+@case
+def bench_figure_exists(w):
+    (w.root / "f.png").write_bytes(b"png")
+    return Case(["bench", "datagen", "--quick", "--figure", str(w.root / "f.png"), "--json", str(w.root / "b.json")],
+                says=(str(w.root / "f.png"), "exists already"))
+
+
+@case
+def bench_figure_and_json_one_file(w):
+    return Case(["bench", "datagen", "--quick", "--figure", str(w.root / "f.png"), "--json", str(w.root / "f.png")],
+                says=("--figure", "--json", "the same file"))
+
+
+@case
+def bench_json_is_the_studio_model(w):
+    m = w.copy("model")
+    return Case(["bench", "studio", "--quick", "--model", str(m), "--overwrite", "--json", str(m / "config.json")],
+                says=(str(m / "config.json"), "is an input", "--json"))
+
+
 @pytest.mark.parametrize("bench", BENCH_MODULES + ["all"])
 @pytest.mark.parametrize("how", ["exists", "folder"])
 def test_bench_json_refused_before_the_run(world, bench, how):

@@ -37,6 +37,10 @@ from .common import record
 QUICK = {"sizes": "8", "measure_n": 4, "k": 30, "gauge_n": 300}
 
 
+#: options naming files this benchmark writes besides --json (checked before it runs: cli.bench.json_output)
+OUTPUTS = ("figure",)
+
+
 def add_arguments(p) -> None:
     p.add_argument("--sizes", default="300,1000", help="set sizes to generate (comma separated)")
     p.add_argument("--repeats", type=int, default=1, help="timed generations per size (median)")

@@ -11,7 +11,8 @@ cores this process may use) and the user's own request, or None, in ``args.threa
 
 ``--json FILE`` is checked before the benchmark runs (:func:`json_output`): a folder, an existing
 file without ``--overwrite``, or one of the files the benchmark reads (a module's ``INPUTS``: the
-names of its options that give input files or folders, e.g. ``bench io --dataset``) is refused.
+names of its options that give input files or folders, e.g. ``bench io --dataset``) is refused;
+so are a module's other output files (``OUTPUTS``: ``bench datagen --figure``).
 """
 from __future__ import annotations
 
@@ -60,11 +61,25 @@ def _input_files(mods, args) -> list:
 
 
 def json_output(args, mods) -> None:
-    """Refuse ``--json`` before any work: a folder, an existing file without ``--overwrite``, an input."""
-    if args.json:
-        from ..io.files import output_file
+    """Refuse ``--json`` (and a module's other output files, its ``OUTPUTS`` options, e.g. ``bench
+    datagen --figure``) before any work: a folder, an existing file without ``--overwrite``, an input."""
+    from ..io.files import output_file
 
-        output_file(args.json, overwrite=args.overwrite, option="--json", inputs=_input_files(mods, args))
+    inputs = _input_files(mods, args)
+    outputs = [("json", args.json)] + [(k, getattr(args, k, None)) for m in mods for k in getattr(m, "OUTPUTS", ())]
+    import os
+
+    seen: dict[str, str] = {}
+    for key, path in outputs:
+        if path:
+            flag = "--" + key.replace("_", "-")
+            output_file(path, overwrite=args.overwrite, option=flag, inputs=inputs)
+            real = os.path.realpath(path)
+            if real in seen:
+                from ..errors import SpectralMeshError
+
+                raise SpectralMeshError(f"{flag} {path}: the same file as {seen[real]}; give each output its own file")
+            seen[real] = f"{flag} {path}"
 
 
 def _records(mod, args) -> list[dict]:
