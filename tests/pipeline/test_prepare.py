@@ -1,5 +1,6 @@
 """prepare + FeaturePipeline: the whole chain features -> to_mesh on real ICT heads (paper 4.1, 4.5)."""
 import json
+import re
 
 import numpy as np
 import pytest
@@ -127,6 +128,30 @@ def test_band_names_and_edges():
             BandSpec.at_edges(bad)
     with pytest.raises(Exception, match="no band 'mid'"):
         BandSpec.at_edges([500], {"mid": "euclidean"})
+
+
+def test_one_edge_rule_and_errors_that_name_the_file(tmp_path):
+    """Issue 29: one band-edge rule (features.check_edges) for every caller, and the band table and
+    basis checks name the file they read."""
+    from types import SimpleNamespace
+
+    from spectralmesh.errors import SpectralMeshError
+    from spectralmesh.features import check_basis_covers, check_bands, check_edges
+
+    assert check_edges([60, 500]) == [60, 500] and check_edges(np.array([3, 7])) == [3, 7]
+    for bad in ([], [0, 5], [5, 5], [9, 3], [1.5, 3], [True, 3]):
+        with pytest.raises(SpectralMeshError, match=r"^--ks: must be strictly ascending positive"):
+            check_edges(bad, "--ks")
+    pj = tmp_path / "pipeline.json"
+    gap = [BandSpec("high", "euclidean_std", 30, None), BandSpec("mid", "euclidean_std", 12, 30),
+           BandSpec("low", "euclidean_std", 0, 10)]
+    with pytest.raises(SpectralMeshError, match=rf"^{re.escape(str(pj))}: bands must tile the spectrum"):
+        check_bands(gap, pj)
+    check_bands(BandSpec.at_edges([10, 30]), pj)  # a good table passes
+    basis = SimpleNamespace(U=np.zeros((100, 30)))
+    check_basis_covers(BandSpec.at_edges([10, 30]), basis)  # 30 vectors cover the edge 30
+    with pytest.raises(SpectralMeshError, match=r"^B: basis has 30 vectors, the band cuts of P need 60$"):
+        check_basis_covers(BandSpec.at_edges([10, 60]), basis, "B", "P")
 
 
 def test_three_bands_prepared_and_round_trip(ict_dataset20, tmp_path):
