@@ -32,6 +32,8 @@ DEFAULT_MODEL = "runs/demo/model_gamma1"
 QUICK = {"moves": 3, "repeats": 2, "thread_counts": "1"}
 #: ``bench all``: train a small model first when there is none
 ALL = {"make_model": True}
+#: options naming files this benchmark reads (never its --json output: cli.bench.json_output)
+INPUTS = ("model",)
 #: the model --make-model trains: (ICT heads, k, preset, epochs), normally and with --quick
 MADE_MODEL = {False: (30, 500, "quick", 3), True: (8, 30, "tiny", 1)}
 
@@ -82,14 +84,17 @@ class PageClient:
                    "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 0.0, 1.0]})
 
     def _drain(self) -> None:
+        from websockets.exceptions import ConnectionClosed
+
         try:
             for raw in self.ws:
                 self.frames += 1
                 if self.mesh_name is not None and self._carries_mesh(raw):
                     self.got.set()
-        except Exception:
+        except (ConnectionClosed, OSError):  # the server went away: the end of the stream, not a fault
             pass
-        self.closed = True
+        finally:
+            self.closed = True
 
     def _carries_mesh(self, raw) -> bool:
         if not isinstance(raw, bytes) or len(raw) < 16:
@@ -108,9 +113,11 @@ class PageClient:
         self.ws.send(self._encode(msg))
 
     def close(self) -> None:
+        from websockets.exceptions import ConnectionClosed
+
         try:
             self.ws.close()
-        except Exception:
+        except (ConnectionClosed, OSError):  # already closed by the server
             pass
 
 

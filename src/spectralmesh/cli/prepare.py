@@ -24,9 +24,13 @@ def band_edges(text: str) -> list[int]:
         edges = [positive_int(t) for t in parts]
     except argparse.ArgumentTypeError:
         raise argparse.ArgumentTypeError(f"must be ascending integers >= 1 separated by commas, got {text!r}") from None
-    if any(b <= a for a, b in zip(edges, edges[1:])):
-        raise argparse.ArgumentTypeError(f"edges must be strictly ascending, got {text!r}")
-    return edges
+    from ..errors import SpectralMeshError
+    from ..features import check_edges
+
+    try:
+        return check_edges(edges, None)
+    except SpectralMeshError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
 
 
 def band_reprs(text: str) -> dict[str, str]:
@@ -84,13 +88,11 @@ def _prepare(args) -> int:
     from ..prepare import prepare
     from ..prepared import read_prepared_meta
 
-    if args.k == "auto":
-        from ..workflows import choose_k  # noqa: F401  (registers the validated criterion)
     bands = bands_of(args)
     if args.bands is None and args.k is None:
         args.k = 500
     elif args.bands is not None:
-        args.k = args.bands[-1]
+        args.k = None  # prepare takes k from the band edges (and names --bands in its messages)
     t0 = time.perf_counter()
     out = prepare(args.dataset, args.out, k=args.k, bands=bands, seed=args.seed, solver=args.solver,
                   force=args.force, progress=not args.quiet, overwrite=args.overwrite, use_cache=not args.no_cache,
