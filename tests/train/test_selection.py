@@ -101,3 +101,20 @@ def test_a_run_that_learns_selects_its_best_epoch(prepared8, tmp_path, hierarchy
     with safe_open(str(tmp_path / "run" / "weights.safetensors"), "pt") as f:
         assert f.metadata()["epoch"] == str(best)
     assert res.epochs_done == 6
+
+
+def test_the_linear_maps_stay_frozen_without_linear_lr(prepared8, tmp_path, hierarchy_cache):
+    """With ``linear_lr`` 0 (the quick preset) training moves the graph networks and the gate, never
+    the linear path's maps: the last state's maps equal the closed-form start bit for bit."""
+    kw = dict(preset="quick", seed=0, progress=False, cache_dir=hierarchy_cache, precision="fp32",
+              hidden=(8, 16, 16, 16), arch_options={"n_basis": 8}, linear_basis="features")
+    train(prepared8, tmp_path / "start", epochs=0, **kw)
+    train(prepared8, tmp_path / "run", epochs=1, **kw)
+    start = _weights(tmp_path / "start")
+    last = load_file(str(next((tmp_path / "run").glob("checkpoint-*.safetensors"))))
+    maps = [k for k in start if k.startswith("linear.") and k.split(".")[2] in ("enc", "dec")]
+    assert len(maps) == 8  # weight and bias of enc and dec, two bands
+    for k in maps:
+        assert torch.equal(last[f"model/{k}"], start[k]), k
+    moved = [k for k in start if k.startswith("decoders.") and not torch.equal(last[f"model/{k}"], start[k])]
+    assert moved, "the graph decoders should have trained"

@@ -67,24 +67,29 @@ def band_l1(run: str | Path, prepared: str | Path, batch: int = 32) -> dict:
     return out
 
 
-def score_run(name: str, data: str | Path, work: str | Path) -> dict:
-    """Test split, band swaps and per-band L1 of the trained run of configuration ``name``."""
+def score_model(run: str | Path, prep: str | Path, data: str | Path) -> dict:
+    """Test split, band swaps of the test pairs (truth from ``data``'s manifest) and per-band L1 of
+    the model ``run`` trained on the prepared directory ``prep``."""
     from ..apps.model import MeshModel
     from ..eval.swap import band_swap_scores
     from ..metrics.scoring import score_reconstructions
     from ..prepared import load_aligned, split_names
 
-    what, high, _, _ = CONFIGS[name]
-    work = Path(work)
-    prep = work / "prepared" / high
-    model = MeshModel.load(work / "runs" / name)
+    model = MeshModel.load(run)
     test = load_aligned(prep, "test")
     rec = score_reconstructions(model.reconstruct(test), test, model.faces)
     sw = band_swap_scores(model, data, split_names(prep, "test"))
     return {"test": {m: rec[m] for m in ("l1_x1e3", "dame_x1e2", "dihedral_x1e2")},
             "swap": {k2: sw[k2] for k2 in ("detail_transferred", "leak_high_to_low", "leak_low_to_high",
                                            "leak_high_to_low_median", "leak_low_to_high_median", "n")},
-            "tau_per_pair": sw["detail_transferred_per_pair"], "band_l1": band_l1(work / "runs" / name, prep)}
+            "tau_per_pair": sw["detail_transferred_per_pair"], "band_l1": band_l1(run, prep)}
+
+
+def score_run(name: str, data: str | Path, work: str | Path) -> dict:
+    """:func:`score_model` of configuration ``name``'s run."""
+    what, high, _, _ = CONFIGS[name]
+    work = Path(work)
+    return score_model(work / "runs" / name, work / "prepared" / high, data)
 
 
 def rescore(name: str, data: str | Path, work: str | Path, results: str | Path) -> dict:
@@ -122,6 +127,8 @@ def run_config(name: str, data: str | Path, work: str | Path, results: str | Pat
     model = MeshModel.load(work / "runs" / name)
     doc = {"name": name, "what": what, "high": high, "preset": model.net.config.get("preset_description", preset),
            "gamma": gamma, "seed": seed, "precision": model.net.config.get("training", {}).get("precision"),
+           "epochs": model.net.config.get("training", {}).get("epochs"),
+           "selected_epoch": model.net.config.get("training", {}).get("selected_epoch"),
            "train_seconds": t_train, "machine": machine_line(),
            **score_run(name, data, work)}
     results.mkdir(parents=True, exist_ok=True)

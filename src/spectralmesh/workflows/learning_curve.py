@@ -49,19 +49,19 @@ def subset_folder(data: str | Path, n_train: int, out: str | Path) -> Path:
     from ..io.files import write_json
 
     data, out = Path(data), Path(out)
-    names = MeshSet.names_in(data) if hasattr(MeshSet, "names_in") else None
-    if names is None:
-        names = sorted(p.name for p in data.iterdir() if p.suffix.lower() in (".ply", ".obj"))
-    split, _ = dataset_split(names, data)
+    ms = MeshSet.from_folder(data)
+    split, _ = dataset_split(ms.names, data)
+    files = dict(zip(ms.names, ms.files))
     if not 2 <= n_train <= len(split["train"]):
         raise SpectralMeshError(f"--ns {n_train}: must be in 2..{len(split['train'])} (the training meshes of {data})")
     keep = {"train": split["train"][:n_train], "val": split["val"], "test": split["test"]}
     out.mkdir(parents=True, exist_ok=True)
     for names_ in keep.values():
         for name in names_:
-            link = out / name
+            src = Path(files[name])
+            link = out / src.name
             if not link.exists():
-                os.symlink((data / name).resolve(), link)
+                os.symlink(src.resolve(), link)
     write_json(out / "split.json", keep)
     return out
 
@@ -73,7 +73,8 @@ def run_point(data: str | Path, n_train: int, configs: list[str], work: str | Pa
     from ..io.files import write_json
     from ..prepare import prepare
     from ..train.loop import train
-    from .ablation import machine_line, score_model
+    from ..train.distributed import machine_line
+    from .ablation import score_model
 
     bad = [c for c in configs if c not in CONFIGS]
     if bad:

@@ -5,8 +5,9 @@ With ``ModelConfig.linear_path`` every band has the PCA-started linear encoder/d
 zero mean and log-variance, its decoder the per-vertex bias only), so a model of it trained for
 zero steps is the closed-form PCA model of each band, with the same code sizes as the network
 (8 x 4 = 32 numbers per band): the linear reference ``spectral_pca`` of the evaluation, loadable
-by every application (``transfer``, ``edit``, ``studio``). Training it further fine-tunes the
-linear maps under eq. 7-8. Artefacts: the vcConv hierarchy (so a model directory has the same
+by every application (``transfer``, ``edit``, ``studio``). The linear maps stay frozen at that
+start unless the preset's ``linear_lr`` is above 0 (then training fine-tunes them under eq. 7-8;
+:func:`spectralmesh.train.loop.make_optimizer`). Artefacts: the vcConv hierarchy (so a model directory has the same
 files as any other; only its sizes are used).
 """
 from __future__ import annotations
