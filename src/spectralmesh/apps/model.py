@@ -184,6 +184,12 @@ class MeshModel:
         """Model-frame meshes back to the input units and poses of :meth:`align`."""
         return self.frame.unalign(A, pose)
 
+    def to_data_units(self, A: np.ndarray) -> np.ndarray:
+        """Model-frame meshes in the training data's units, in the model's orientation (centred on
+        the mean shape's centroid): where ``decode`` writes codes that carry no pose, ``sample``
+        writes by default and ``export`` puts its rig. An affine map (a shift and one scale)."""
+        return (np.asarray(A, dtype=np.float64) - self.frame.mean.mean(axis=0)) / self.frame.scale
+
     def _check_vertices(self, P: np.ndarray) -> np.ndarray:
         P = np.asarray(P, dtype=np.float64)
         if P.ndim == 2:
@@ -261,6 +267,27 @@ class MeshModel:
     def decode_bands(self, codes: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Per-band meshes P'_i before assembly (each includes the mean)."""
         return self.pipeline.decode_bands(self.decode_features(codes))
+
+    def linear_features(self, codes: dict[str, np.ndarray], batch: int = 32) -> dict[str, np.ndarray] | None:
+        """Per band the features of the closed-form part of the decoder alone: the linear path
+        ``W_d z_b`` of each band (its own code) plus the decoder's per-vertex bias, without the graph
+        network's residual (``spectralmesh.nn.linear_path``); None for a model without a linear path.
+        For the ``linear`` architecture (``train --preset pca``) this is :meth:`decode_features`."""
+        module = self.net.module
+        if module.linear is None:
+            return None
+        z = self._join(codes)
+        parts: dict[str, list[np.ndarray]] = {b: [] for b in self.bands}
+        with torch.no_grad():
+            for i in range(0, len(z), batch):
+                zb = z[i:i + batch].to(self.net.device)
+                for b, s in self._slices.items():
+                    out = module.linear[b].decode(zb[..., s])
+                    bias = module.decoders[b].vertex_bias
+                    if bias is not None:
+                        out = out + bias.float()
+                    parts[b].append(out.cpu().numpy().astype(np.float64))
+        return {b: np.concatenate(v) for b, v in parts.items()}
 
     def reconstruct(self, A: np.ndarray) -> np.ndarray:
         """Encode (means) then decode model-frame meshes."""

@@ -63,7 +63,7 @@ def _to_frame(model, A: np.ndarray, frame: str, pose=None) -> tuple[np.ndarray, 
         return A, "model frame, [-1,1] cube units"
     if frame == "input" and pose is not None:
         return model.unalign(A, pose), "each input's units and pose"
-    return (A - model.frame.mean.mean(axis=0)) / model.frame.scale, "the training data's units, model orientation"
+    return model.to_data_units(A), "the training data's units, model orientation"
 
 
 def _write_all(out, names: list[str], meshes: np.ndarray, faces: np.ndarray, fmt: str, extra: list[str] = ()) -> list:
