@@ -109,12 +109,16 @@ def export_model(model_dir: str | Path, out: str | Path, fmt: str | None = None,
     from ..apps.model import MeshModel
     from ..io.files import output_file
 
+    from ..apps.export import EXPORT_FORMATS
+
     out = Path(out)
+    if fmt is not None and fmt not in EXPORT_FORMATS:
+        raise SpectralMeshError(f"--format {fmt}: unknown export format (choose from {', '.join(EXPORT_FORMATS.names())})")
     cls = get_writer(fmt) if fmt is not None else get_writer(format_of(out))
     cls.check_available()
-    cls.check_path(out)
     model = MeshModel.load(model_dir)
     path = output_file(out, overwrite=overwrite, inputs=_inputs(model_dir, codes, model))
+    cls.check_path(path)
     given, names = None, None
     if codes is not None:
         given, names, _ = load_codes_with_pose(codes, model.code_sizes())

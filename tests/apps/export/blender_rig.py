@@ -45,8 +45,10 @@ if render:
     scene.display.shading.light = "STUDIO"
     scene.display.shading.color_type = "SINGLE"
     scene.display.shading.single_color = (0.8, 0.72, 0.65)
-    scene.render.resolution_x, scene.render.resolution_y = 900, 1000
+    scene.render.resolution_x, scene.render.resolution_y = 1000, 1100
     scene.render.film_transparent = False
+    scene.world = bpy.data.worlds.new("backdrop")
+    scene.world.color = (0.93, 0.93, 0.93)
     world_pts = [obj.matrix_world @ Vector(c) for c in V]
     lo = Vector([min(p[i] for p in world_pts) for i in range(3)])
     hi = Vector([max(p[i] for p in world_pts) for i in range(3)])
@@ -54,7 +56,7 @@ if render:
     cam_data = bpy.data.cameras.new("cam")
     cam = bpy.data.objects.new("cam", cam_data)
     scene.collection.objects.link(cam)
-    cam.location = centre + Vector((0.0, -2.2 * size, 0.1 * size))
+    cam.location = centre + Vector((0.0, -1.9 * size, 0.05 * size))
     cam.rotation_euler = (math.radians(88), 0.0, 0.0)
     cam_data.lens = 50
     scene.camera = cam
