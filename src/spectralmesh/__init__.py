@@ -37,6 +37,8 @@ _EXPORTS = {
     "interpolation_grid": "spectralmesh.apps.interpolate",
     "edit": "spectralmesh.apps.edit",
     "sample": "spectralmesh.apps.sample",
+    "build_rig": "spectralmesh.apps.export.rig",
+    "export_model": "spectralmesh.workflows.export",
     "l1_error": "spectralmesh.metrics.l1",
     "dame": "spectralmesh.metrics.dame",
     "score_reconstructions": "spectralmesh.metrics.scoring",

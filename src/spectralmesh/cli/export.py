@@ -12,7 +12,7 @@ def _export(args) -> int:
     from ..workflows.export import export_model
 
     export_model(args.model, args.out, fmt=args.format, codes=args.codes, bands=args.bands, source=args.source,
-                 overwrite=args.overwrite)
+                 overwrite=args.overwrite, json_out=args.json)
     return 0
 
 
@@ -31,5 +31,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--source", default="auto", choices=["auto", "linear-path", "decoder"],
                    help="what the shapes linearise: the linear path of each band (auto, where the model has one) "
                         "or the whole decoder at the training codes' mean")
+    p.add_argument("--json", default=None, metavar="FILE",
+                   help="also write what the rig is and its measured distance from the model to this JSON file "
+                        "(the same as the rig file's metadata)")
     add_overwrite(p)
     p.set_defaults(func=_export)

@@ -93,17 +93,18 @@ def describe(rig, measured: dict) -> list[str]:
         m = measured.get(split)
         if m:
             r, mm = m["rig_vs_model"], m["model_vs_meshes"]
-            lines.append(f"  {split} ({m['n']} meshes): rig vs the model's reconstructions L1 {r['l1_x1e3']:.4f}e-3 "
-                         f"DAME* {r['dame_x1e2']:.4f}e-2 (the model vs the meshes: L1 {mm['l1_x1e3']:.4f}e-3 "
-                         f"DAME* {mm['dame_x1e2']:.4f}e-2)")
+            lines.append(f"  {split} ({m['n']} meshes): rig vs the model's reconstructions L1 {r['l1_x1e3']:.3g} x1e-3, "
+                         f"DAME* {r['dame_x1e2']:.3g} x1e-2 (the model vs the meshes: L1 {mm['l1_x1e3']:.4g} x1e-3, "
+                         f"DAME* {mm['dame_x1e2']:.4g} x1e-2)")
     return lines
 
 
 def export_model(model_dir: str | Path, out: str | Path, fmt: str | None = None, codes: str | Path | None = None,
                  bands: list[str] | None = None, source: str = "auto", overwrite: bool = False,
-                 log: Callable[[str], None] = print) -> dict:
+                 json_out: str | Path | None = None, log: Callable[[str], None] = print) -> dict:
     """Write the rig of the model at ``model_dir`` to ``out`` (module docstring); returns the
-    metadata written into the file. Bad input is refused before anything is written."""
+    metadata written into the file (and, with ``json_out``, into that JSON file too). Bad input is
+    refused before anything is written."""
     from ..apps.codes_io import load_codes_with_pose
     from ..apps.export import build_rig, check_bands, format_of, get_writer, rig_function, write_rig
     from ..apps.model import MeshModel
@@ -117,8 +118,15 @@ def export_model(model_dir: str | Path, out: str | Path, fmt: str | None = None,
     cls = get_writer(fmt) if fmt is not None else get_writer(format_of(out))
     cls.check_available()
     model = MeshModel.load(model_dir)
-    path = output_file(out, overwrite=overwrite, inputs=_inputs(model_dir, codes, model))
+    inputs = _inputs(model_dir, codes, model)
+    path = output_file(out, overwrite=overwrite, inputs=inputs)
     cls.check_path(path)
+    if json_out is not None:
+        json_out = output_file(json_out, overwrite=overwrite, option="--json", inputs=inputs)
+        if json_out.suffix.lower() != ".json":
+            raise SpectralMeshError(f"--json {json_out}: must end in .json")
+        if Path(json_out).resolve() == path.resolve():
+            raise SpectralMeshError(f"--json {json_out}: is --out as well; choose another name")
     given, names = None, None
     if codes is not None:
         given, names, _ = load_codes_with_pose(codes, model.code_sizes())
@@ -135,4 +143,9 @@ def export_model(model_dir: str | Path, out: str | Path, fmt: str | None = None,
         log(line)
     write_rig(rig, path, meta, fmt=cls.name)
     log(f"wrote {path} ({cls.name}, {rig.n_targets} shapes, {len(rig.base)} vertices)")
+    if json_out is not None:
+        from ..io.files import write_json
+
+        write_json(json_out, {**meta, "file": str(path)})
+        log(f"wrote {json_out} (what the rig is and its measured distance from the model)")
     return meta

@@ -166,7 +166,7 @@ def test_glb_read_back_independently(pca3, tmp_path, capsys):
     from spectralmesh.cli import main
 
     out = tmp_path / "rig.glb"
-    assert main(["export", "--model", str(pca3["run"]), "--out", str(out)]) == 0
+    assert main(["export", "--model", str(pca3["run"]), "--out", str(out), "--json", str(tmp_path / "rig.json")]) == 0
     said = capsys.readouterr().out
     assert "the rig is the model" in said and "rig vs the model's reconstructions" in said
     doc, acc = _read_glb(out)
@@ -187,6 +187,8 @@ def test_glb_read_back_independently(pca3, tmp_path, capsys):
     assert meta["format"] == "spectralmesh-rig" and meta["rig"]["exact"] and meta["targets"] == rig.names
     assert np.allclose(meta["code_sigma"]["low"], rig.sigma["low"])
     assert meta["measured"]["test"]["rig_vs_model"]["l1_x1e3"] < 1e-5
+    side = json.loads((tmp_path / "rig.json").read_text())
+    assert side.pop("file") == str(out) and side == meta  # --json: the same description beside the file
     # .gltf: the same document with the buffer embedded
     assert main(["export", "--model", str(pca3["run"]), "--out", str(tmp_path / "rig.gltf"), "--bands", "low"]) == 0
     g = json.loads((tmp_path / "rig.gltf").read_text())
