@@ -137,8 +137,9 @@ def export_model(model_dir: str | Path, out: str | Path, fmt: str | None = None,
     meta = {"format": FORMAT, "version": 1, "model": str(Path(model_dir)), "preset": model.preset,
             "model_bands": model.bands, "bands": bands, "targets": rig.names,
             "code_mean": {b: rig.mean[b] for b in model.bands}, "code_sigma": {b: rig.sigma[b] for b in model.bands},
-            "rig": rig.info, "measured": measured,
-            "codes_file": None if codes is None else str(codes)}
+            "rig": rig.info, "measured": measured}
+    if codes is not None:
+        meta["codes_file"] = str(codes)
     for line in describe(rig, measured):
         log(line)
     write_rig(rig, path, meta, fmt=cls.name)

@@ -190,7 +190,7 @@ def build_rig(model, bands=None, source: str = "auto", codes: dict[str, np.ndarr
         names = uniq
         band_of += ["codes"] * n
         index_of += list(range(n))
-    info = {"source": src, "frame": "the training data's units, the model's orientation (Y up as the data)",
+    info = {"source": src, "frame": "the training data's units and the model's orientation (written as Y up)",
             "weight_unit": f"weight 1 = +1 standard deviation of each code element over {stats_src}",
             "bands": report, "closed_form": closed_form(model),
             "exact": bool((src == "decoder" or closed_form(model)) and all(r["exact"] for r in report.values())),
