@@ -93,7 +93,7 @@ def describe(rig, measured: dict) -> list[str]:
         m = measured.get(split)
         if m:
             r, mm = m["rig_vs_model"], m["model_vs_meshes"]
-            lines.append(f"  {split} ({m['n']} meshes): rig vs the model's reconstructions L1 {r['l1_x1e3']:.3g} x1e-3, "
+            lines.append(f"  {split} ({m['n']} mesh{'es' * (m['n'] != 1)}): rig vs the model's reconstructions L1 {r['l1_x1e3']:.3g} x1e-3, "
                          f"DAME* {r['dame_x1e2']:.3g} x1e-2 (the model vs the meshes: L1 {mm['l1_x1e3']:.4g} x1e-3, "
                          f"DAME* {mm['dame_x1e2']:.4g} x1e-2)")
     return lines
