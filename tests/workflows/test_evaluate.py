@@ -9,15 +9,16 @@ def test_evaluate_tiny_on_12_heads(tmp_path, ict_root):
     from spectralmesh.data.ict_dataset import build_ict_dataset
 
     data = build_ict_dataset(tmp_path / "data", n=12, seed=2, n_modes=40, src=ict_root, progress=False)
-    # the default variants but those the next tests train (ours_g04, spectral_pca: the multi-frequency
+    # the default variants but those the next tests train (ours, ours_g04, spectral_pca: the multi-frequency
     # test; euclidean: Table 2), to keep CI short: every default variant runs in this file
-    variants = tuple(v for v in DEFAULT_VARIANTS if v not in ("ours_g04", "spectral_pca", "euclidean"))
+    variants = tuple(v for v in DEFAULT_VARIANTS if v not in ("ours", "ours_g04", "spectral_pca", "euclidean"))
     cfg = EvalConfig(dataset=data, out=tmp_path / "eval", preset="tiny", epochs=1, k=50, device="cpu", progress=False,
                      variants=variants, figure_steps=3)
     summary = evaluate(cfg)
     doc = json.loads((tmp_path / "eval" / "results.json").read_text())
     assert doc == json.loads(json.dumps(summary))
     assert set(doc["variants"]) == set(variants) and "ours_g04" in DEFAULT_VARIANTS
+    assert DEFAULT_VARIANTS[:2] == ("ours_e", "spectral_pca")  # the shipped default and its closed form first
     for v, d in doc["variants"].items():
         for split in ("train", "val", "test"):
             assert d[split]["n"] >= 1

@@ -64,7 +64,8 @@ SPECS = {"ours": (None, "vcconv"), "ours_g04": (None, "vcconv"), "ours_hv": (Non
          "euclidean": ("euclidean", "vcconv"), "dr": ("dr", "vcconv"), "spiralnet": ("euclidean_std", "spiralnet"),
          "neural3dmm": ("euclidean_std", "neural3dmm"), "feastnet": ("euclidean_std", "feastnet")}
 NETWORK_VARIANTS = tuple(SPECS)
-DEFAULT_VARIANTS = ("ours", "ours_g04", "spectral_pca", "dr_norm", "dr_norm_vertex", "euclidean_std", "euclidean", "dr", "pca64")
+#: the shipped default and its closed form first (issue 27), then the paper's configuration (DR high band)
+DEFAULT_VARIANTS = ("ours_e", "spectral_pca", "ours", "ours_g04", "dr_norm", "dr_norm_vertex", "euclidean_std", "euclidean", "dr", "pca64")
 #: the paper's Table 2: ours and four architectures (Mesh Autoencoder = vcConv on Euclidean coordinates)
 TABLE2_VARIANTS = ("ours", "euclidean", "spiralnet", "neural3dmm", "feastnet")
 #: the two-band variants: γ, the high band's representation, and their name in the applications' tables
