@@ -27,6 +27,9 @@ SOURCE is a folder relative to the repository root (``docs/evaluation/ict150``),
     the band study of ``evaluate --ks/--bands`` (:func:`spectralmesh.workflows.band_study.doc_table`)
     from ``SOURCE/results.json`` (``SOURCE`` may be ``a,b``: the rows of both): ``part=quality`` (L1 / DAME* / tau per band set) or ``part=swaps``
     (the band-swap shares against the generator's factors); ``presets=a,b`` keeps those rows.
+``learning-curve``
+    the learning curve of issue 27 (:func:`spectralmesh.workflows.learning_curve.table`): every
+    ``SOURCE/n<N>_<config>.json``, one row per configuration and training-set size.
 ``choose-k``
     the k criteria measured by :func:`spectralmesh.workflows.choose_k.measure`, from every
     ``SOURCE/results*.json`` (:func:`~spectralmesh.workflows.choose_k.doc_table`), ``part=criteria``
@@ -273,7 +276,8 @@ def render(root: str | Path, source: str, kind: str, options: str = "") -> str:
     root = Path(root)
     opts = _options(options)
     allowed = {"metrics": {"rows", "cols", "label", "first", "best"}, "ablation": {"names"},
-               "ablation-bands": {"names"}, "choose-k": {"part"}, "bands": {"part", "presets"}}
+               "ablation-bands": {"names"}, "choose-k": {"part"}, "bands": {"part", "presets"},
+               "learning-curve": set()}
     if kind not in allowed:
         raise SpectralMeshError(f"unknown table kind {kind!r} (choose from {', '.join(allowed)})")
     bad = set(opts) - allowed[kind]
@@ -298,6 +302,11 @@ def render(root: str | Path, source: str, kind: str, options: str = "") -> str:
         parts = source.split(",")
         text = bands_table([root / p for p in parts], str(opts.get("part", "quality")), presets)
         files = [f"`{p.rstrip('/')}/results.json`" for p in parts]
+    elif kind == "learning-curve":
+        from .learning_curve import table as lc_table
+
+        text = lc_table(root / source)
+        files = [f"`{source.rstrip('/')}/n*_*.json`"]
     elif kind == "choose-k":
         from .choose_k import doc_table
 
