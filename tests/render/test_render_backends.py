@@ -9,6 +9,7 @@ from spectralmesh.data.ict import load_template
 from spectralmesh.render import (
     Framing, VIEWS, pyrender_available, render_mesh, render_numpy, resolve_backend, vertex_normals,
 )
+from spectralmesh.errors import SpectralMeshError
 from spectralmesh.render import backends as B
 
 SIZE = (192, 192)
@@ -145,3 +146,66 @@ def test_auto_falls_back_with_warning(head, monkeypatch):
     assert resolve_backend("auto") == "numpy"
     with pytest.raises(ValueError):
         resolve_backend("vulkan")
+
+
+@pytest.fixture
+def fresh_state(monkeypatch):
+    """The renderer's per-process choice, emptied for one test (restored after it)."""
+    monkeypatch.setattr(B, "_STATE", {"auto": True, "renderers": {}})
+    monkeypatch.delenv(B.ENV_VAR, raising=False)
+    return B._STATE
+
+
+def test_env_variable_chooses_and_refuses_unknown_values(fresh_state, monkeypatch):
+    fresh_state["auto"] = False  # the probe would fail: the variable still decides
+    monkeypatch.setenv(B.ENV_VAR, "pyrender")
+    assert resolve_backend("auto") == "pyrender" and resolve_backend("numpy") == "numpy"
+    monkeypatch.setenv(B.ENV_VAR, "numpy")
+    assert resolve_backend("auto") == "numpy" and B.backend_in_use() == ("numpy", f"{B.ENV_VAR}=numpy")
+    assert not fresh_state.get("warned")  # a choice, not a fallback: nothing to warn about
+    monkeypatch.setenv(B.ENV_VAR, "vulkan")
+    with pytest.raises(SpectralMeshError) as e:
+        render_mesh(np.eye(3), np.array([[0, 1, 2]]), size=(8, 8))
+    assert str(e.value) == f"{B.ENV_VAR}='vulkan': unknown render backend (pyrender or numpy)"
+    monkeypatch.setenv(B.ENV_VAR, "")
+    fresh_state["auto"] = True
+    assert resolve_backend("auto") == "pyrender"
+
+
+def test_gl_failure_at_run_time_falls_back_once_and_says_why(fresh_state, monkeypatch, head):
+    V, F = head
+    calls = []
+
+    def broken(*a, **k):
+        calls.append(1)
+        raise RuntimeError("eglMakeCurrent failed")
+
+    monkeypatch.setattr(B, "render_pyrender", broken)
+    with pytest.warns(RuntimeWarning, match="numpy rasteriser from now on, not pyrender: pyrender failed at run "
+                                            "time \\(RuntimeError: eglMakeCurrent failed\\)"):
+        img = render_mesh(V, F, size=(48, 48))
+    assert foreground(img).any() and len(calls) == 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # said once; pyrender is not tried again
+        render_mesh(V, F, size=(48, 48))
+    assert len(calls) == 1
+    assert B.backend_in_use() == ("numpy", "pyrender failed at run time (RuntimeError: eglMakeCurrent failed)")
+
+
+def test_gl_failure_is_an_error_when_pyrender_is_asked_for(fresh_state, monkeypatch, head):
+    V, F = head
+    monkeypatch.setattr(B, "render_pyrender", lambda *a, **k: (_ for _ in ()).throw(RuntimeError("no EGL")))
+    with pytest.raises(RuntimeError, match="no EGL"):
+        render_mesh(V, F, size=(32, 32), backend="pyrender")
+    monkeypatch.setenv(B.ENV_VAR, "pyrender")
+    with pytest.raises(RuntimeError, match="no EGL"):
+        render_mesh(V, F, size=(32, 32))
+    assert fresh_state["auto"] is True and not fresh_state.get("warned")
+
+
+def test_a_bug_in_the_pyrender_path_is_not_hidden_by_the_fallback(fresh_state, monkeypatch, head):
+    V, F = head
+    monkeypatch.setattr(B, "render_pyrender", lambda *a, **k: (_ for _ in ()).throw(TypeError("bad argument")))
+    with pytest.raises(TypeError, match="bad argument"):
+        render_mesh(V, F, size=(32, 32))
+    assert fresh_state["auto"] is True  # still pyrender for the next figure

@@ -5,7 +5,7 @@ fallback); ``Framing`` fixes one camera for every tile of a figure; ``figure_*``
 Importing this package does not import OpenGL (that happens on the first pyrender render).
 """
 from .backends import (
-    BACKENDS, pyrender_available, render_mesh, render_numpy, render_pyrender, resolve_backend,
+    BACKENDS, backend_in_use, pyrender_available, render_mesh, render_numpy, render_pyrender, resolve_backend,
     vertex_normals,
 )
 from .camera import VIEWS, Framing, view_rotation
@@ -15,7 +15,8 @@ from .figures import (
 )
 
 __all__ = [
-    "BACKENDS", "VIEWS", "ColorScale", "Framing", "colorbar_image", "figure_edit_rows", "figure_grid",
+    "BACKENDS", "VIEWS", "ColorScale", "Framing", "backend_in_use", "colorbar_image", "figure_edit_rows",
+    "figure_grid",
     "figure_interpolation_grid", "figure_reconstruction_rows", "pyrender_available", "render_mesh",
     "render_numpy", "render_pyrender", "resolve_backend", "save_png", "scalar_colors", "vertex_normals",
     "view_rotation",

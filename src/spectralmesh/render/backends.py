@@ -4,9 +4,13 @@
 set, this module selects ``egl`` *before* OpenGL is imported; with Mesa's EGL (llvmpipe) this
 needs no display and no GPU. ``backend="numpy"`` is a vectorised z-buffer rasteriser with
 per-pixel (Phong) interpolation of vertex normals and colours, supersampled for anti-aliasing.
-``backend="auto"`` (default; or env ``SPECTRALMESH_RENDER_BACKEND``) uses pyrender when a probe
-render in a subprocess succeeds (a broken GL stack can crash the process instead of raising),
-and otherwise falls back to numpy with a warning. Both backends share the camera
+``backend="auto"`` (default) takes the environment variable ``SPECTRALMESH_RENDER_BACKEND``
+(``pyrender`` or ``numpy``; any other value is refused in one line) and without it uses pyrender
+when a probe render in a subprocess succeeds (a broken GL stack can crash the process instead of
+raising). When pyrender is unavailable, or fails with an OpenGL/EGL error at run time, the process
+renders with numpy from then on and says so once (a ``RuntimeWarning`` naming the backend and the
+reason; :func:`backend_in_use` gives the same). An error of any other kind is a bug and is raised.
+Both backends share the camera
 (:class:`~spectralmesh.render.camera.Framing`) and the light rig, so framing is identical.
 """
 from __future__ import annotations
@@ -23,6 +27,7 @@ from ..errors import SpectralMeshError
 from .camera import Framing, resolve_framing
 
 BACKENDS = ("auto", "pyrender", "numpy")
+ENV_VAR = "SPECTRALMESH_RENDER_BACKEND"
 BASE_COLOR = (0.74, 0.74, 0.74)
 BACKGROUND = (1.0, 1.0, 1.0)
 # light rig in camera coordinates: (direction towards the light, strength); plus ambient
@@ -292,21 +297,63 @@ def pyrender_available(timeout: float = 120.0) -> bool:
     return bool(_STATE["auto"])
 
 
+def env_backend() -> str:
+    """The backend named by ``SPECTRALMESH_RENDER_BACKEND`` ('auto' when unset or empty)."""
+    v = os.environ.get(ENV_VAR, "").strip()
+    if v in ("", "auto"):
+        return "auto"
+    if v not in ("pyrender", "numpy"):
+        raise SpectralMeshError(f"{ENV_VAR}={v!r}: unknown render backend (pyrender or numpy)")
+    return v
+
+
+def _fall_back(reason: str) -> None:
+    """Render with numpy from now on in this process; say so once, with the reason."""
+    _STATE["auto"] = False
+    _STATE["why"] = reason
+    if not _STATE.get("warned"):
+        _STATE["warned"] = True
+        warnings.warn(f"rendering with the numpy rasteriser from now on, not pyrender: {reason} "
+                      f"(set {ENV_VAR}=numpy to choose it, or =pyrender to make this an error)",
+                      RuntimeWarning, stacklevel=3)
+
+
 def resolve_backend(backend: str = "auto") -> str:
-    """'pyrender' or 'numpy' for a requested backend ('auto' probes GL once per process)."""
-    if backend == "auto":
-        backend = os.environ.get("SPECTRALMESH_RENDER_BACKEND", "auto")
+    """'pyrender' or 'numpy' for a requested backend ('auto': the environment variable, else a GL
+    probe once per process)."""
     if backend not in BACKENDS:
         raise SpectralMeshError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "auto":
+        backend = env_backend()
     if backend != "auto":
         return backend
     if pyrender_available():
         return "pyrender"
-    if not _STATE.get("warned"):
-        _STATE["warned"] = True
-        warnings.warn("offscreen OpenGL (pyrender) unavailable, using the numpy rasteriser: "
-                      + " ".join(_STATE.get("probe_error", [])), RuntimeWarning, stacklevel=3)
+    if not _STATE.get("why"):
+        _STATE["why"] = "offscreen OpenGL is unavailable (probe: " + (
+            " ".join(_STATE.get("probe_error", [])) or "no output") + ")"
+    _fall_back(_STATE["why"])
     return "numpy"
+
+
+def backend_in_use() -> tuple[str, str]:
+    """(backend, why) that ``render_mesh(..., backend="auto")`` renders with now in this process."""
+    which = resolve_backend("auto")
+    if which == "pyrender":
+        return which, "the offscreen OpenGL probe rendered"
+    if env_backend() == "numpy":
+        return which, f"{ENV_VAR}=numpy"
+    return which, _STATE.get("why", "")
+
+
+def _gl_errors() -> tuple[type[BaseException], ...]:
+    """What a broken or missing GL stack raises at run time (OpenGL/EGL errors, a missing library)."""
+    errs: tuple[type[BaseException], ...] = (ImportError, OSError, RuntimeError)
+    try:
+        from OpenGL.error import Error as GLBase
+    except ImportError:
+        return errs
+    return errs + (GLBase,)
 
 
 def render_mesh(V, F, view="front", colors=None, framing: Framing | None = None,
@@ -329,10 +376,8 @@ def render_mesh(V, F, view="front", colors=None, framing: Framing | None = None,
     if which == "pyrender":
         try:
             return render_pyrender(V, F, cols, fr, size, background)
-        except Exception as e:  # GL failed at run time: never crash a figure in "auto" mode
-            if backend != "auto":
+        except _gl_errors() as e:  # GL failed at run time: in "auto" mode a figure still gets drawn
+            if backend != "auto" or env_backend() == "pyrender":
                 raise
-            _STATE["auto"] = False
-            warnings.warn(f"pyrender failed ({e!r}); falling back to the numpy rasteriser",
-                          RuntimeWarning, stacklevel=2)
+            _fall_back(f"pyrender failed at run time ({type(e).__name__}: {e})")
     return render_numpy(V, F, cols, fr, size, background)
