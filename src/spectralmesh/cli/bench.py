@@ -16,7 +16,7 @@ import importlib
 
 from .options import positive_int
 
-BENCH_MODULES = ["io", "spectral", "dr", "dr_options", "train", "metrics", "datagen", "studio", "prepare"]
+BENCH_MODULES = ["io", "spectral", "dr", "dr_options", "train", "metrics", "render", "datagen", "studio", "prepare"]
 
 
 def _available() -> dict[str, object]:
