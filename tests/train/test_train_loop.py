@@ -91,11 +91,19 @@ def test_model_directory(prepared8, tmp_path, hierarchy_cache):
     torch.testing.assert_close(m.normalise("low", phys), out["low"], rtol=1e-5, atol=1e-5)
 
 
-def test_load_model_never_unpickles(prepared8, tmp_path, hierarchy_cache, monkeypatch):
+@pytest.fixture(scope="module")
+def untrained_run(prepared8, tmp_path_factory, hierarchy_cache):
+    """One epochs=0 tiny model directory for the loading tests (read only: a test that damages it
+    works on a copy)."""
+    run = tmp_path_factory.mktemp("untrained") / "run"
+    train(prepared8, run, preset="tiny", epochs=0, progress=False, cache_dir=hierarchy_cache)
+    return run
+
+
+def test_load_model_never_unpickles(untrained_run, monkeypatch):
     import pickle
 
-    run = tmp_path / "run"
-    train(prepared8, run, preset="tiny", epochs=0, progress=False, cache_dir=hierarchy_cache)
+    run = untrained_run
 
     def forbidden(*a, **k):
         raise AssertionError("unpickling is not allowed")
@@ -110,9 +118,11 @@ def test_load_model_never_unpickles(prepared8, tmp_path, hierarchy_cache, monkey
 
 @pytest.mark.parametrize("name", ["config.json", "weights.safetensors", "hierarchy.safetensors",
                                   "normalisation.safetensors", "prepared/prepared.json"])
-def test_missing_model_file_is_named(prepared8, tmp_path, hierarchy_cache, name):
-    run = tmp_path / "run"
-    train(prepared8, run, preset="tiny", epochs=0, progress=False, cache_dir=hierarchy_cache)
+def test_missing_model_file_is_named(untrained_run, tmp_path, name):
+    import shutil
+
+    run = shutil.copytree(untrained_run, tmp_path / "run")
+    load_model(run)  # whole, it loads
     (run / name).unlink()
     with pytest.raises(SpectralMeshError, match=name.replace(".", r"\.")):
         load_model(run)

@@ -57,10 +57,24 @@ def _threads() -> str:
     return f"torch {torch.get_num_threads()}, pools {pools}"
 
 
+def _check(args) -> None:
+    from ..errors import SpectralMeshError
+
+    if min(args.tile) < 8:
+        raise SpectralMeshError(f"--tile {args.tile[0]} {args.tile[1]}: both sides must be >= 8 pixels")
+    if args.repeats < 1:
+        raise SpectralMeshError(f"--repeats {args.repeats}: must be >= 1")
+    if args.heads < 4:
+        raise SpectralMeshError(f"--heads {args.heads}: must be >= 4 (train, validation and test splits)")
+    if not 0.0 < args.noise <= 1.0:
+        raise SpectralMeshError(f"--noise {args.noise:g}: must be in (0, 1] (a fraction of the head's size)")
+
+
 def run(args) -> list[dict]:
     from ..data.ict import load_template
     from ..render import Framing, pyrender_available, render_mesh
 
+    _check(args)
     V, F = load_template()
     size = (int(args.tile[0]), int(args.tile[1]))
     fr = Framing.from_meshes([V], view="three_quarter", aspect=size[0] / size[1])
@@ -111,7 +125,7 @@ def _train_in_process(heads: int) -> float:
 
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        data = build_ict_dataset(root / "data", n=max(4, heads), seed=1, n_modes=40, progress=False)
+        data = build_ict_dataset(root / "data", n=heads, seed=1, n_modes=40, progress=False)
         prep = prepare(data, root / "prep", k=30, cache_dir=root / "cache", progress=False)
         t = time.perf_counter()
         train(prep, root / "model", preset="tiny", epochs=1, seed=0, device="cpu", progress=False, log=lambda s: None)

@@ -6,6 +6,11 @@ and in bf16 autocast; the analytic FLOPs per mesh (from the layer shapes); the a
 against a plain fp32 (and bf16) matmul measured in the same run; the accuracy of bf16 (relative
 error of the gradient); and the projected wall time of the ``paper`` and ``quick`` presets on
 127 training meshes (steps + Adam + validation + checkpoint per epoch).
+
+``--beside busy`` (issue 28) times the same steps twice in the same run: alone, then beside a
+pure-Python busy loop in a child process (one core taken), with the training's own core sharing
+(:class:`~spectralmesh.train.cores.CoreShare`, re-checked before every timed step as the trainer
+does every few steps); the records of the second phase give the share of the solo speed kept.
 """
 from __future__ import annotations
 
@@ -33,6 +38,19 @@ def add_arguments(p) -> None:
     p.add_argument("--n-val", type=int, default=8)
     p.add_argument("--precisions", default="fp32,bf16", help="comma list of fp32, bf16, fp16 (fp16: CUDA only)")
     p.add_argument("--no-allocator-tuning", action="store_true", help="skip the mallopt tuning of the trainer")
+    p.add_argument("--beside", choices=("nothing", "busy"), default="nothing",
+                   help="busy: time the steps alone and again beside a pure-Python busy loop (a child process)")
+
+
+#: the busy process of ``--beside busy``: one core kept busy until it is killed
+BUSY_LOOP = "while True: pass"
+
+
+def _busy_process():
+    import subprocess
+    import sys
+
+    return subprocess.Popen([sys.executable, "-c", BUSY_LOOP], stdin=subprocess.DEVNULL)
 
 
 def _template():
@@ -139,17 +157,30 @@ def run(args) -> list[dict]:
             else float("nan"))
     from ..train.cores import CoreShare
 
-    share = CoreShare(fixed=args.threads_fixed).__enter__()  # as training does: its share of the cores
-    for p in precisions:
-        for _ in range(args.warmup):
-            step(p)
-    times = {p: [] for p in precisions}
-    for _ in range(args.repeats):  # interleaved, so load changes hit both alike
+    def timed_steps(share) -> tuple[dict, int]:
         for p in precisions:
-            share.refresh()
-            times[p].append(step(p))
-    threads_used = share.threads
-    share.close()
+            for _ in range(args.warmup):
+                share.refresh()
+                step(p)
+        out = {p: [] for p in precisions}
+        for _ in range(args.repeats):  # interleaved, so load changes hit both alike
+            for p in precisions:
+                share.refresh()
+                out[p].append(step(p))
+        return out, share.threads
+
+    with CoreShare(fixed=args.threads_fixed) as share:  # as training does: its share of the cores
+        times, threads_used = timed_steps(share)
+        beside = None
+        if args.beside == "busy":
+            busy = _busy_process()
+            try:
+                time.sleep(0.5)  # running before the first look at the machine
+                share.refresh()
+                beside = timed_steps(share)
+            finally:
+                busy.kill()
+                busy.wait()
 
     # validation forward (eval mode) and one checkpoint write, per epoch
     model.eval()
@@ -180,6 +211,14 @@ def run(args) -> list[dict]:
     quick_epochs = quick.schedule(args.n_train).epochs
     for p in precisions:
         fb = statistics.median(t[0] for t in times[p])
+        if beside is not None:
+            fb_busy = statistics.median(t[0] for t in beside[0][p])
+            recs.append(record(
+                "train_step", f"paper model, 2 bands, {p}, beside a busy loop", N, fb_busy, args.repeats, batch=B,
+                meshes_per_s=round(B / fb_busy, 2), meshes_per_s_alone=round(B / fb, 2),
+                share_of_solo=round(fb / fb_busy, 3), threads=beside[1], threads_alone=threads_used,
+                busy_process=f"python -c '{BUSY_LOOP}'", device=str(dev), architecture=args.arch, mesh=source,
+                note="same steps, same run: alone first, then beside the busy loop"))
         ad = statistics.median(t[1] for t in times[p])
         fb_best = min(t[0] for t in times[p])
         mps = B / fb
