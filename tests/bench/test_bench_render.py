@@ -36,7 +36,7 @@ def test_overdraw_is_the_covered_share_and_doubles_with_a_copy():
 
 
 @pytest.mark.parametrize("bad, name", [({"tile": (4, 240)}, "--tile"), ({"repeats": 0}, "--repeats"),
-                                       ({"heads": 3}, "--heads"), ({"noise": 0.0}, "--noise")])
+                                       ({"heads": 5}, "--heads"), ({"noise": 0.0}, "--noise")])
 def test_bad_options_are_one_line_naming_the_option(bad, name):
     args = argparse.Namespace(**{"tile": (200, 240), "repeats": 6, "heads": 10, "noise": 0.04, **bad})
     with pytest.raises(SpectralMeshError, match=f"^{name} ") as e:

@@ -64,6 +64,8 @@ def test_a_busy_process_takes_a_thread_and_our_own_cpu_time_does_not(tmp_path, m
         busy += round((time.perf_counter() - t1) * TICK)
         _write_stat(stat, cores, busy)
         assert me.refresh() == len(cores) - 1 == torch.get_num_threads() and 0.5 <= me.others < 1.5
+        seen = me.others
+        assert me.refresh() == len(cores) - 1 and me.others == seen  # no time since: the estimate stands
         time.sleep(0.1)  # it ended: the core comes back
         assert me.refresh() == len(cores) and me.others == 0
         time.sleep(0.1)  # a niced process (we are not niced): its time is not counted against us

@@ -25,8 +25,8 @@ import numpy as np
 
 from .common import record
 
-#: ``--quick``: 1 timed render per case, 4 heads for the training
-QUICK = {"repeats": 1, "heads": 4}
+#: ``--quick``: 1 timed render per case, 6 heads for the training
+QUICK = {"repeats": 1, "heads": 6}
 
 
 def add_arguments(p) -> None:
@@ -64,8 +64,8 @@ def _check(args) -> None:
         raise SpectralMeshError(f"--tile {args.tile[0]} {args.tile[1]}: both sides must be >= 8 pixels")
     if args.repeats < 1:
         raise SpectralMeshError(f"--repeats {args.repeats}: must be >= 1")
-    if args.heads < 4:
-        raise SpectralMeshError(f"--heads {args.heads}: must be >= 4 (train, validation and test splits)")
+    if args.heads < 6:
+        raise SpectralMeshError(f"--heads {args.heads}: must be >= 6 (train, validation and test splits; with 4 the tiny training wrote an infinite validation loss)")
     if not 0.0 < args.noise <= 1.0:
         raise SpectralMeshError(f"--noise {args.noise:g}: must be in (0, 1] (a fraction of the head's size)")
 

@@ -160,10 +160,14 @@ class CoreShare:
 
     def _look(self) -> float:
         """Other processes' load on our cores (in cores) since the previous look; 0 without /proc/stat."""
+        t = time.perf_counter()
+        prev = self._sample
+        if prev is not None and t - prev[0] < 0.9 * FIRST_SAMPLE_S:
+            return self.others  # too short to count ticks (1/100 s): keep the last estimate and its start
         busy = busy_cpu_seconds(self.cores, self._count_nice, self.stat)
-        now = (time.perf_counter(), busy, time.process_time())
-        prev, self._sample = self._sample, now
-        if busy is None or prev is None or prev[1] is None or now[0] - prev[0] <= 0:
+        now = (t, busy, time.process_time())
+        self._sample = now
+        if busy is None or prev is None or prev[1] is None:
             return self.others
         # our own CPU time can run slightly ahead of the ticks /proc/stat has counted: clip at 0
         self.others = max(0.0, (now[1] - prev[1]) - (now[2] - prev[2])) / (now[0] - prev[0])
