@@ -20,6 +20,19 @@ def multi(tmp_path_factory, ict_root):
     return {"data": data, "prep": prep, "runs": runs}
 
 
+@pytest.fixture(scope="module")
+def scores_g1(multi):
+    """The gamma = 1 model's band-swap scores over the first 3 training meshes (computed once: two
+    tests read them)."""
+    from spectralmesh.apps.model import MeshModel
+    from spectralmesh.eval.swap import band_swap_scores
+    from spectralmesh.prepared import split_names
+
+    model = MeshModel.load(multi["runs"][1.0])
+    names = split_names(multi["prep"], "train")[:3]
+    return {"model": model, "names": names, "scores": band_swap_scores(model, multi["data"], names)}
+
+
 def test_truth_of_a_self_swap_is_the_mesh(multi):
     from spectralmesh.eval.swap import swap_truth
     from spectralmesh.io import read_mesh
@@ -33,14 +46,13 @@ def test_truth_of_a_self_swap_is_the_mesh(multi):
     assert 0 < d.max() < 0.3
 
 
-def test_band_swap_scores(multi):
+def test_band_swap_scores(multi, scores_g1):
     from spectralmesh.apps.model import MeshModel
     from spectralmesh.eval.swap import band_swap_scores, swap_pairs
-    from spectralmesh.prepared import split_names
 
-    names = split_names(multi["prep"], "train")[:3]
+    names = scores_g1["names"]
     s0 = band_swap_scores(MeshModel.load(multi["runs"][0.0]), multi["data"], names)
-    s1 = band_swap_scores(MeshModel.load(multi["runs"][1.0]), multi["data"], names)
+    s1 = scores_g1["scores"]
     assert s0["n"] == 3 and s0["leak_high_to_low"] < 1e-6 and s0["leak_low_to_high"] < 1e-6
     assert s1["leak_high_to_low"] > 1e-4  # gamma = 1: the high code reaches the low band's decoder
     for s in (s0, s1):
@@ -83,16 +95,12 @@ def test_detail_transferred_on_hand_cases():
     assert np.isnan(detail_transferred(S[:1], R[:1], A[:1], A[:1])[0])
 
 
-def test_detail_transferred_in_the_scores(multi):
+def test_detail_transferred_in_the_scores(multi, scores_g1):
     """The reported tau is <S - R_A, T - A> / ||T - A||^2 of each pair (i, i+1), in the model frame."""
-    from spectralmesh.apps.model import MeshModel
     from spectralmesh.apps.transfer import transfer
-    from spectralmesh.eval.swap import band_swap_scores, swap_truth
-    from spectralmesh.prepared import split_names
+    from spectralmesh.eval.swap import swap_truth
 
-    model = MeshModel.load(multi["runs"][1.0])
-    names = split_names(multi["prep"], "train")[:3]
-    s = band_swap_scores(model, multi["data"], names)
+    model, names, s = scores_g1["model"], scores_g1["names"], scores_g1["scores"]
     pairs = [(names[0], names[1]), (names[1], names[2]), (names[2], names[0])]
     A, B, T = (model.frame.align(X)[0] for X in swap_truth(multi["data"], pairs))
     moved = (transfer(model, A, B) - model.reconstruct(A)).reshape(3, -1)
