@@ -65,8 +65,10 @@ def subset_folder(data: str | Path, n_train: int, out: str | Path) -> Path:
     return out
 
 
-def run_point(data: str | Path, n_train: int, configs: list[str], work: str | Path, results: str | Path) -> list[dict]:
-    """Prepare the ``n_train`` subset (cached in ``work``) and train and score each configuration."""
+def run_point(data: str | Path, n_train: int, configs: list[str], work: str | Path, results: str | Path,
+              epochs: int | None = None, device: str = "auto") -> list[dict]:
+    """Prepare the ``n_train`` subset (cached in ``work``) and train and score each configuration
+    (``epochs``: the networks' epoch count instead of their preset's schedule; the closed form has none)."""
     from ..apps.model import MeshModel
     from ..features import BandSpec
     from ..io.files import write_json
@@ -92,7 +94,8 @@ def run_point(data: str | Path, n_train: int, configs: list[str], work: str | Pa
         what, preset, over = CONFIGS[name]
         run = work / f"n{n_train}" / "runs" / name
         t0 = time.perf_counter()
-        train(prep, run, preset=preset, seed=0, progress=False, overwrite=True, **over)
+        ep = epochs if preset != "pca" else None
+        train(prep, run, preset=preset, seed=0, progress=False, overwrite=True, epochs=ep, device=device, **over)
         t_train = time.perf_counter() - t0
         cfg = MeshModel.load(run).net.config
         tr = cfg.get("training", {})
@@ -174,6 +177,8 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--configs", default="pca,pca128,pca512", help=f"comma-separated, of {', '.join(CONFIGS)}")
     r.add_argument("--work", required=True, help="scratch folder (subsets, prepared sets, runs)")
     r.add_argument("--results", required=True, help="where the JSON results go")
+    r.add_argument("--epochs", type=int, default=None, help="the networks' epochs (default: their preset's steps)")
+    r.add_argument("--device", default="auto", help="auto, cpu or cuda")
     for name in ("table", "figure"):
         sub.add_parser(name).add_argument("results")
     a = p.parse_args(argv)
@@ -184,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
             except ValueError:
                 raise SpectralMeshError(f"--ns {a.ns!r}: expected comma-separated integers") from None
             for n in ns:
-                run_point(a.data, n, a.configs.split(","), a.work, a.results)
+                run_point(a.data, n, a.configs.split(","), a.work, a.results, epochs=a.epochs, device=a.device)
         elif a.cmd == "table":
             sys.stdout.write(table(a.results))
         else:
