@@ -125,7 +125,7 @@ def table(results: str | Path) -> str:
     docs = load(results)
     if not docs:
         raise SpectralMeshError(f"{results}: no learning-curve results (n<N>_<config>.json)")
-    head = ["model", "n_train", "test L1 x1e-3", "test DAME* x1e-2", "test |Δθ| x1e-2", "τ", "leak high→low",
+    head = ["model", "n_train", "test L1 x1e-3", "test DAME* x1e-2", "test \\|Δθ\\| x1e-2", "τ", "leak high→low",
             "leak low→high", "kept epoch", "train s"]
     rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for d in docs:
@@ -156,8 +156,11 @@ def figure(results: str | Path, out: str | Path | None = None) -> Path:
         for ax, val in zip(axes, ([d["test"]["l1_x1e3"] for d in ds], [d["test"]["dame_x1e2"] for d in ds],
                                   [d["swap"]["detail_transferred"] for d in ds])):
             ax.plot(n, val, marker="o", label=cfg)
+    ns = sorted({d["n_train"] for d in docs})
     for ax, title in zip(axes, ("test L1 x1e-3", "test DAME* x1e-2", "detail transferred τ")):
         ax.set_xscale("log")
+        ax.set_xticks(ns, [str(n) for n in ns])
+        ax.minorticks_off()
         ax.set_xlabel("training meshes")
         ax.set_title(title)
         ax.grid(alpha=0.3)
