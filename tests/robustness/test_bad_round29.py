@@ -267,6 +267,29 @@ def train_with_unreadable_cache_entry(w):
                 rc=0, out=out, check=check, warns=("cache entry", str(dst), "cannot be read", "rebuilding"))
 
 
+# ----------------------------------------------------------------------------- issue 28's bench options
+
+@case
+def bench_render_too_few_heads(w):
+    return Case(["bench", "render", "--threads", "1", "--heads", "3"], says=("--heads 3", "must be >= 6"))
+
+
+@case
+def bench_render_no_repeats(w):
+    return Case(["bench", "render", "--threads", "1", "--repeats", "0"], says=("--repeats 0", "must be >= 1"))
+
+
+@case
+def bench_render_tile_too_small(w):
+    return Case(["bench", "render", "--threads", "1", "--tile", "0", "10"], says=("--tile 0 10", ">= 8 pixels"))
+
+
+@case
+def bench_train_beside_unknown(w):
+    return Case(["bench", "train", "--threads", "1", "--beside", "party"], says=("--beside", "invalid choice"))
+
+
 @pytest.mark.parametrize("name", sorted(n for n in CASES if MODULE_OF[n] == __name__))
 def test_case(world, name):
     run_case(world, name)
+

@@ -4,7 +4,7 @@ For every ``n`` of ``--ns`` the first ``n`` meshes of the data set's training sp
 ``split.json``, or the seeded default) are taken with the **same** validation and test meshes: a
 folder of links to those meshes and a ``split.json`` (:func:`subset_folder`), prepared as the
 ablation prepares (k = 500, both bands standardised Euclidean). Each configuration of
-:data:`CONFIGS` is trained on it and scored exactly as :func:`spectralmesh.workflows.ablation.score_model`
+:data:`CONFIGS` is trained on it and scored exactly as :func:`spectralmesh.eval.scores.score_model`
 scores the ablation: test L1 / DAME* / |Δθ|, the band swaps of the test pairs against the
 generator's truth (τ, both leaks; the pairs come from the full data set's manifest, so every ``n``
 is scored on the same pairs), the per-band L1 of train and validation, the wall time, and the
@@ -75,7 +75,7 @@ def run_point(data: str | Path, n_train: int, configs: list[str], work: str | Pa
     from ..prepare import prepare
     from ..train.loop import train
     from ..train.distributed import machine_line
-    from .ablation import score_model
+    from ..eval.scores import score_model
 
     bad = [c for c in configs if c not in CONFIGS]
     if bad:
