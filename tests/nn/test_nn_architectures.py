@@ -14,11 +14,11 @@ from spectralmesh.nn import architectures as archs
 from spectralmesh.nn.architectures import (Architecture, GraphArtifacts, available_architectures, get_architecture,
                                            parameter_count, register_architecture)
 from spectralmesh.nn.hierarchy import Hierarchy, build_hierarchy
-from spectralmesh.nn.model import BandSpec, ModelConfig, SpectralMeshVAE
+from spectralmesh.nn.model import NetworkBand, ModelConfig, SpectralMeshVAE
 from spectralmesh.nn.resample import Resample, down_sampling, up_sampling
 
 ALL = ["feastnet", "neural3dmm", "spiralnet", "vcconv"]
-BANDS = [BandSpec("high", "dr_norm", 9, 4), BandSpec("low", "euclidean_std", 3, 4)]
+BANDS = [NetworkBand("high", "dr_norm", 9, 4), NetworkBand("low", "euclidean_std", 3, 4)]
 SMALL = dict(hidden=[4, 8, 8, 8])
 
 

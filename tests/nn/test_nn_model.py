@@ -8,11 +8,11 @@ import trimesh
 
 from spectralmesh.errors import SpectralMeshError
 from spectralmesh.nn.hierarchy import build_hierarchy
-from spectralmesh.nn.model import BandSpec, ModelConfig, SpectralMeshVAE, kl_divergence
+from spectralmesh.nn.model import NetworkBand, ModelConfig, SpectralMeshVAE, kl_divergence
 from spectralmesh.train.loop import band_losses
 
-BANDS2 = [BandSpec("high", "dr_norm", 9, 4), BandSpec("low", "euclidean_std", 3, 4)]
-BANDS3 = [BandSpec("high", "dr_norm", 9, 4), BandSpec("mid", "euclidean_std", 2, 3), BandSpec("low", "euclidean_std", 3, 2)]
+BANDS2 = [NetworkBand("high", "dr_norm", 9, 4), NetworkBand("low", "euclidean_std", 3, 4)]
+BANDS3 = [NetworkBand("high", "dr_norm", 9, 4), NetworkBand("mid", "euclidean_std", 2, 3), NetworkBand("low", "euclidean_std", 3, 2)]
 
 
 @pytest.fixture(scope="module")
@@ -174,7 +174,7 @@ def test_three_band_conditioning_masks_each_other_band(hier):
 
 
 def test_one_band_is_a_plain_vae(hier):
-    model = _model(hier, [BandSpec("full", "euclidean_std", 3, 8)], gamma=0.3)
+    model = _model(hier, [NetworkBand("full", "euclidean_std", 3, 8)], gamma=0.3)
     assert model.latent_shape == (8, 8)  # Z = 64
     feats = _features(model, B=2)
     model.train()

@@ -98,7 +98,7 @@ def run(args) -> list[dict]:
     import torch
 
     from ..nn.architectures import get_architecture
-    from ..nn.model import BandSpec, ModelConfig, SpectralMeshVAE
+    from ..nn.model import NetworkBand, ModelConfig, SpectralMeshVAE
     from ..train.checkpoint import save_checkpoint
     from ..train.loop import bench_run, resolve_device, train_step, tune_allocator
     from ..train.presets import get_preset
@@ -111,7 +111,7 @@ def run(args) -> list[dict]:
     arch = get_architecture(args.arch)
     opts = arch.options(paper.arch_options if args.arch == paper.architecture else {})
     torch.manual_seed(0)
-    cfg = ModelConfig(bands=[BandSpec("high", "dr_norm", 9, 4), BandSpec("low", "euclidean_std", 3, 4)],
+    cfg = ModelConfig(bands=[NetworkBand("high", "dr_norm", 9, 4), NetworkBand("low", "euclidean_std", 3, 4)],
                       n_vertices=N, hidden=list(paper.hidden), n_latent=paper.n_latent, architecture=args.arch,
                       arch_options=opts)
     h = arch.build_artifacts(F, N, cfg, vertices=V)

@@ -9,7 +9,7 @@ re-exported here.
 from .hierarchy import Hierarchy, Level, build_hierarchy, get_hierarchy, load_hierarchy, save_hierarchy
 from .architectures import (Architecture, GraphArtifacts, available_architectures, get_architecture,
                             parameter_count, register_architecture)
-from .model import BandSpec, ModelConfig, SpectralMeshVAE, kl_divergence
+from .model import NetworkBand, ModelConfig, SpectralMeshVAE, kl_divergence
 from .vae import BandDecoder, BandEncoder, PooledDecoder, PooledEncoder
 from .vcconv import DownBlock, ResidualDown, ResidualUp, UpBlock, VCConv, VCConvTranspose
 from .spiral import SpiralConv
@@ -26,7 +26,7 @@ def load_model(path, device="cpu"):
 
 __all__ = ["Hierarchy", "Level", "build_hierarchy", "get_hierarchy", "load_hierarchy", "save_hierarchy",
            "Architecture", "GraphArtifacts", "available_architectures", "get_architecture", "parameter_count",
-           "register_architecture", "BandSpec", "ModelConfig", "SpectralMeshVAE", "kl_divergence",
+           "register_architecture", "NetworkBand", "ModelConfig", "SpectralMeshVAE", "kl_divergence",
            "BandEncoder", "BandDecoder", "PooledEncoder", "PooledDecoder", "VCConv", "VCConvTranspose",
            "ResidualDown", "ResidualUp", "DownBlock", "UpBlock", "SpiralConv", "FeaStConv", "Resample",
            "Sampling", "load_model"]

@@ -43,8 +43,10 @@ from .linear_path import LinearBandPath, pca_start
 
 
 @dataclass
-class BandSpec:
-    """A frequency band: its name, feature representation, input channels ``|f|``, code channels."""
+class NetworkBand:
+    """A band as the network sees it: its name, feature representation, input channels ``|f|`` and
+    code channels. (Which eigenvectors the band holds is :class:`spectralmesh.features.BandSpec`,
+    the prepared directory's fact; this one is the model's.)"""
 
     name: str
     representation: str
@@ -68,7 +70,7 @@ class ModelConfig:
     the top level) as vcconv with those options.
     """
 
-    bands: list[BandSpec]
+    bands: list[NetworkBand]
     n_vertices: int
     hidden: list[int] = field(default_factory=lambda: [32, 64, 128, 128])
     n_latent: int = 8
@@ -104,7 +106,7 @@ class ModelConfig:
         self.__post_init__()
 
     def __post_init__(self):
-        self.bands = [b if isinstance(b, BandSpec) else BandSpec(**b) for b in self.bands]
+        self.bands = [b if isinstance(b, NetworkBand) else NetworkBand(**b) for b in self.bands]
         names = [b.name for b in self.bands]
         if not names:
             raise SpectralMeshError("model: need at least one band")

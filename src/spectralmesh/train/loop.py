@@ -49,7 +49,7 @@ import torch
 from ..errors import SpectralMeshError
 from ..io.files import atomic_write_text, remove_stale_temporaries
 from ..nn.architectures import get_architecture
-from ..nn.model import BandSpec, ModelConfig, SpectralMeshVAE, kl_divergence
+from ..nn.model import NetworkBand, ModelConfig, SpectralMeshVAE, kl_divergence
 from . import artefact
 from .checkpoint import CHECKPOINT_JSON, read_checkpoint, restore_checkpoint, save_checkpoint
 from .data import PreparedData, read_prepared
@@ -150,7 +150,7 @@ def band_losses(res: dict, targets: dict[str, torch.Tensor], scale: dict[str, to
 
 def build_model_config(data: PreparedData, preset: Preset, gamma: float, latent_channels: int | None = None) -> ModelConfig:
     lc = latent_channels or preset.latent_channels or default_latent_channels(len(data.bands))
-    bands = [BandSpec(name=b["name"], representation=str(b.get("representation", "")), channels=int(b["channels"]),
+    bands = [NetworkBand(name=b["name"], representation=str(b.get("representation", "")), channels=int(b["channels"]),
                       latent_channels=int(b.get("latent_channels", lc))) for b in data.bands]
     arch = get_architecture(preset.architecture)
     return ModelConfig(bands=bands, n_vertices=data.n_vertices, hidden=list(preset.hidden), n_latent=preset.n_latent,
