@@ -65,6 +65,20 @@ def subset_folder(data: str | Path, n_train: int, out: str | Path) -> Path:
     return out
 
 
+def training_record(run: str | Path) -> dict:
+    """What model selection saw in ``run``: its ``selection`` (config.json) and the validation L1 per
+    band of every epoch (losses.csv)."""
+    import csv
+
+    from ..train.artefact import read_config
+
+    run = Path(run)
+    doc = read_config(run)
+    rows = list(csv.DictReader((run / "losses.csv").open())) if (run / "losses.csv").is_file() else []
+    val = [{k[len("val_l1_"):]: float(v) for k, v in r.items() if k.startswith("val_l1_") and v} for r in rows]
+    return {"selection": doc.get("selection"), "val_l1_per_epoch": val}
+
+
 def run_point(data: str | Path, n_train: int, configs: list[str], work: str | Path, results: str | Path,
               epochs: int | None = None, device: str = "auto") -> list[dict]:
     """Prepare the ``n_train`` subset (cached in ``work``) and train and score each configuration
@@ -102,7 +116,7 @@ def run_point(data: str | Path, n_train: int, configs: list[str], work: str | Pa
         doc = {"n_train": n_train, "config": name, "what": what, "preset": cfg.get("preset_description", preset),
                "epochs": tr.get("epochs"), "steps": tr.get("steps"), "selected_epoch": tr.get("selected_epoch"),
                "precision": tr.get("precision"), "train_seconds": t_train, "prepare_seconds": t_prep,
-               "machine": machine_line(), **score_model(run, prep, data)}
+               "machine": machine_line(), **training_record(run), **score_model(run, prep, data)}
         results.mkdir(parents=True, exist_ok=True)
         write_json(results / f"n{n_train}_{name}.json", doc)
         t, sw = doc["test"], doc["swap"]
