@@ -57,7 +57,12 @@ def write_static(run: str | Path, config_doc: dict, architecture: str, artifacts
     t = {f"{b}/scale": s for b, s in scale.items()}
     t.update({f"{b}/offset": o for b, o in offset.items()})
     atomic_save_tensors(run / NORMALISATION, t)
-    atomic_write_json(run / CONFIG, {"format": MODEL_FORMAT, "version": 1, **config_doc})
+    write_config(run, config_doc)
+
+
+def write_config(run: str | Path, config_doc: dict) -> None:
+    """config.json of the model directory (format and version first), written atomically."""
+    atomic_write_json(Path(run) / CONFIG, {"format": MODEL_FORMAT, "version": 1, **config_doc})
 
 
 def write_weights(run: str | Path, model: torch.nn.Module, epoch: int = 0) -> None:

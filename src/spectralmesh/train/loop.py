@@ -666,8 +666,7 @@ def _run_epochs(st: RunSettings, cache_dir, dist: DistInfo, log, progress: bool,
     data, model, mcfg = run.data, run.model, run.model_config
     if main:
         if resume:
-            artefact.atomic_write_json(out / artefact.CONFIG,
-                                       {"format": artefact.MODEL_FORMAT, "version": 1, **run.config_doc})
+            artefact.write_config(out, run.config_doc)
         else:
             artefact.copy_prepared(data.path, out)
             artefact.write_static(out, run.config_doc, mcfg.architecture, run.artifacts, data.scale, data.offset)
@@ -733,4 +732,4 @@ def finish_selection(run: Run) -> None:
     artefact.write_code_stats(out, code_statistics(run))
     run.config_doc["training"]["selected_epoch"] = sel.epoch
     run.config_doc["selection"] = sel.to_dict()
-    artefact.atomic_write_json(out / artefact.CONFIG, {"format": artefact.MODEL_FORMAT, "version": 1, **run.config_doc})
+    artefact.write_config(out, run.config_doc)
