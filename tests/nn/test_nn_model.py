@@ -284,3 +284,52 @@ def test_linear_path_model_encodes_and_decodes_through_pca(hier):
         out = model.decode(z)
     for b in model.band_names:
         torch.testing.assert_close(out[b], feats[b], rtol=0, atol=1e-4)
+
+
+def test_skip_idle_is_exact_at_the_start_and_off_once_the_graph_path_moves(hier):
+    """At the closed-form start (gate 0, zeroed last decoder block) both graph paths are idle;
+    skipping them gives the same codes and features to the bit. Once a weight of the last block
+    moves, the decoder is no longer idle; in training mode nothing is skipped."""
+    torch.manual_seed(0)
+    cfg = ModelConfig(bands=BANDS2, n_vertices=hier.sizes[0], hidden=[4, 8, 8, 8], n_basis=5, gamma=1.0,
+                      vertex_bias=True, linear_path=True)
+    model = SpectralMeshVAE(cfg, hier)
+    feats = _features(model, B=5)
+    model.init_vertex_bias({b: t.mean(0) for b, t in feats.items()})
+    model.init_linear_path(feats, {b.name: torch.ones(1, b.channels) for b in cfg.bands})
+    model.eval()
+
+    def run():
+        with torch.no_grad():
+            st = model.encode(feats)
+            z = torch.cat([st[b][0] for b in model.band_names], dim=-1)
+            return st, model.decode(z + 0.3 * torch.randn(z.shape, generator=torch.Generator().manual_seed(1)))
+
+    st0, out0 = run()
+    assert model.skip_idle() == {"encoders": ["high", "low"], "decoders": ["high", "low"]}
+    st1, out1 = run()
+    for b in model.band_names:
+        assert torch.equal(st0[b][0], st1[b][0]) and torch.equal(st0[b][1], st1[b][1])
+        assert torch.equal(out0[b], out1[b])
+    # a trained last block: the decoder reads its code again (and the cached constant is not used)
+    with torch.no_grad():
+        model.decoders["high"].blocks[-1].conv.basis.add_(0.1)
+        model.linear["low"].gate.fill_(0.5)
+    assert model.idle_paths() == {"encoders": ["high"], "decoders": ["low"]}
+    model.skip_idle()
+    _, out2 = run()
+    model.skip_idle(False)
+    _, out3 = run()
+    for b in model.band_names:
+        assert torch.equal(out2[b], out3[b])
+    assert not torch.equal(out2["high"], out0["high"])
+    model.skip_idle()
+    calls = []
+    model.decoders["low"].register_forward_hook(lambda *a: calls.append(1))
+    zin = torch.zeros(2, *model.latent_shape)
+    with torch.no_grad():
+        model._run_decoder("low", zin)
+        assert calls == []  # eval: the idle decoder is not run
+        model.train()  # training never skips: the cached constant would be stale after a step
+        model._run_decoder("low", zin)
+    assert calls == [1]

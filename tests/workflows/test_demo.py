@@ -11,7 +11,7 @@ def test_demo_small_end_to_end(tmp_path, ict_root):
     html = report.read_text()
     assert report.name == "report.html" and html.count("data:image/png;base64,") >= 8
     res = json.loads((tmp_path / "demo" / "results.json").read_text())
-    assert {"spectral, gamma=1", "spectral, gamma=0.4"} <= set(res["models"])
+    assert {"spectral, gamma=1", "spectral, gamma=0.4", "closed form (train --preset pca)"} <= set(res["models"])
     assert set(res["disentanglement"]) == {"spectral gamma=1", "spectral gamma=0.4", "single"}
     assert res["diversity"]["gamma = 1"]["fitted"] > 0 and res["preset"].startswith("tiny")
     # a rerun reuses the dataset, the prepared features and the finished models
@@ -36,5 +36,15 @@ def test_demo_on_the_multi_frequency_set_reports_swaps(tmp_path, ict_root):
     assert cfg.data == "ict-multi"
     run_demo(cfg)
     res = json.loads((tmp_path / "demo" / "results.json").read_text())
-    assert set(res["band_swap"]) == {"gamma=1", "gamma=0.4"}
+    assert set(res["band_swap"]) == {"gamma=1", "gamma=0.4", "closed form"}
     assert "Band swap against the truth" in (tmp_path / "demo" / "report.html").read_text()
+    # the first result: the closed-form model and its report, written before any network trained
+    demo = tmp_path / "demo"
+    early = json.loads((demo / "results_closed_form.json").read_text())
+    assert early["metrics"] == res["models"]["closed form (train --preset pca)"]
+    assert early["band_swap"]["closed form"]["detail_transferred"] == res["band_swap"]["closed form"]["detail_transferred"]
+    html = (demo / "report_closed_form.html").read_text()
+    assert "spectralmesh studio --model" in html and "Band swap against the truth" in html
+    assert (demo / "report_closed_form.html").stat().st_mtime_ns < (demo / "model_gamma1" / "weights.safetensors").stat().st_mtime_ns
+    t = json.loads((demo / "timings.json").read_text())
+    assert list(t).index("first result") < list(t).index("train gamma=1")

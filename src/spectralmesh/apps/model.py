@@ -147,6 +147,7 @@ class MeshModel:
 
         path = Path(path)
         net = load_model(path, device=device)
+        net.module.skip_idle()  # a model that kept its closed-form start runs its linear paths alone (exact)
         pipe = FeaturePipeline.load(net.prepared_dir)
         _check_bands_match(path, net, pipe)
         stats = check_folder_agrees(path, net, pipe)

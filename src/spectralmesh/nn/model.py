@@ -198,6 +198,7 @@ class SpectralMeshVAE(nn.Module):
         self.linear = nn.ModuleDict({
             b.name: LinearBandPath(config.n_vertices, b.channels, config.n_latent, b.latent_channels)
             for b in config.bands}) if config.linear_path else None
+        self._idle: dict[str, dict] = {"encoders": set(), "decoders": {}}  # skip_idle(); empty: run every path
         self.latent_slices: dict[str, slice] = {}
         c0 = 0
         for b in config.bands:
@@ -241,6 +242,40 @@ class SpectralMeshVAE(nn.Module):
             out += list(self.linear[name].parameters())
         return out
 
+    # --- paths that do nothing -----------------------------------------------------------
+    @torch.no_grad()
+    def idle_paths(self) -> dict[str, list[str]]:
+        """The graph paths that cannot change the output at the current weights.
+
+        ``encoders``: bands whose linear path's gate ``g_b`` is exactly 0, so ``mu_b`` and
+        ``logvar_b`` are the linear path's alone (``spectralmesh.nn.linear_path``); ``decoders``:
+        bands whose graph decoder outputs the same features for every code
+        (``BandDecoder.input_independent``). Both hold for a model that kept its closed-form
+        start (``spectralmesh.train.selection``: epoch 0).
+        """
+        enc = [n for n in self.band_names if self.linear is not None and not bool(self.linear[n].gate.any())]
+        dec = [n for n in self.band_names
+               if getattr(self.decoders[n], "input_independent", lambda: False)()]
+        return {"encoders": enc, "decoders": dec}
+
+    @torch.no_grad()
+    def skip_idle(self, on: bool = True) -> dict[str, list[str]]:
+        """Inference only: skip the paths :meth:`idle_paths` finds idle (the results are the same to
+        the bit: an idle encoder adds ``0 * mu_graph``, an idle decoder is its constant output,
+        computed here once). Never in training mode; call again after the weights change.
+        Returns what is skipped."""
+        self._idle = {"encoders": set(), "decoders": {}}
+        if not on:
+            return {"encoders": [], "decoders": []}
+        idle = self.idle_paths()
+        self._idle["encoders"] = set(idle["encoders"])
+        n_lat, cz = self.latent_shape
+        p = next(self.parameters())
+        for n in idle["decoders"]:
+            z0 = torch.zeros(n_lat, 1, cz, dtype=p.dtype, device=p.device)
+            self._idle["decoders"][n] = self.decoders[n](z0).transpose(0, 1).contiguous()  # (1, N, C)
+        return idle
+
     # --- encoder side -----------------------------------------------------------------
     def encode(self, features: dict[str, torch.Tensor]) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
         """Per band ``(mu, logvar)``, each (B, n_latent, latent_channels)."""
@@ -251,8 +286,12 @@ class SpectralMeshVAE(nn.Module):
             x = features[name]
             if x.dim() != 3 or x.shape[1] != self.config.n_vertices:
                 raise SpectralMeshError(f"model: band '{name}' features must be (B, {self.config.n_vertices}, C), got {tuple(x.shape)}")
-            mu, logvar = enc(x.transpose(0, 1).contiguous())
-            mu, logvar = mu.transpose(0, 1).float(), logvar.transpose(0, 1).float()  # code statistics in fp32
+            if name in self._idle["encoders"] and not self.training:  # g_b = 0: the graph statistics add 0
+                shape = (len(x), *self.linear[name].code_shape)
+                mu = logvar = torch.zeros(shape, dtype=torch.float32, device=x.device)
+            else:
+                mu, logvar = enc(x.transpose(0, 1).contiguous())
+                mu, logvar = mu.transpose(0, 1).float(), logvar.transpose(0, 1).float()  # code statistics in fp32
             if self.linear is not None:
                 mu, logvar = self.linear[name].encode(x, mu, logvar)
             out[name] = (mu, logvar)
@@ -304,7 +343,11 @@ class SpectralMeshVAE(nn.Module):
         return torch.cat(cols, dim=-1)
 
     def _run_decoder(self, name: str, zin: torch.Tensor) -> torch.Tensor:
-        out = self.decoders[name](zin.transpose(0, 1).contiguous()).transpose(0, 1)
+        const = None if self.training else self._idle["decoders"].get(name)
+        if const is not None:  # skip_idle: this decoder's output does not depend on zin
+            out = const.expand(len(zin), -1, -1)
+        else:
+            out = self.decoders[name](zin.transpose(0, 1).contiguous()).transpose(0, 1)
         if self.linear is not None:  # the band's own code only (see spectralmesh.nn.linear_path)
             out = out.float() + self.linear[name].decode(zin[..., self.latent_slices[name]])
         return out

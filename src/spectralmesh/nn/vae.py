@@ -97,6 +97,11 @@ class BandDecoder(nn.Module):
     def extra_repr(self) -> str:
         return f"vertex_bias={self.vertex_bias is not None}"
 
+    def input_independent(self) -> bool:
+        """True when the output is the same for every code at the current weights (the last
+        block's :meth:`~spectralmesh.nn.vcconv.UpBlock.input_independent`)."""
+        return self.blocks[-1].input_independent()
+
     def flops(self) -> int:
         return sum(b.flops() for b in self.blocks)
 

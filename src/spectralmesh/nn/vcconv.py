@@ -489,6 +489,14 @@ class UpBlock(nn.Module):
     def extra_repr(self) -> str:
         return f"activation={'elu' if self.activation else 'none'}"
 
+    @torch.no_grad()
+    def input_independent(self) -> bool:
+        """True when the output cannot depend on the input at the current weights: the last block
+        (no ELU) with its basis and its residual's channel mix exactly 0 outputs the convolution
+        bias whatever it reads (the ``zero_init`` start, or a trained model that kept it)."""
+        return (not self.activation and self.res.mix is not None
+                and not bool(self.conv.basis.any()) and not bool(self.res.mix.any()))
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y = self.conv(x)
         if self.activation:

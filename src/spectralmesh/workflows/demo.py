@@ -1,4 +1,6 @@
-"""The main job (``make demo``): ICT heads -> prepare -> train γ=1 and γ=0.4 -> applications -> report.
+"""The main job (``make demo``): ICT heads -> prepare -> the closed-form model and its report (a
+usable result within minutes: ``report_closed_form.html`` and the studio command) -> train γ=1 and
+γ=0.4 -> applications -> report (the closed-form model beside the networks).
 
 Every step caches its output under the run folder and is reused only when it was made from the
 same inputs (each records its provenance: :mod:`spectralmesh.provenance`): the data set (its
@@ -83,10 +85,11 @@ def _dataset(cfg: DemoConfig) -> Path:
                              overwrite=True)
 
 
-def _train(cfg: DemoConfig, prepared: Path, run: Path, gamma: float) -> None:
+def _train(cfg: DemoConfig, prepared: Path, run: Path, gamma: float, preset: str | None = None) -> None:
     from ..train.runs import ensure_trained
 
-    ensure_trained(prepared, run, cfg.preset, gamma, cfg.epochs, cfg.seed, cfg.device, cfg.progress,
+    epochs = cfg.epochs if preset is None else None
+    ensure_trained(prepared, run, preset or cfg.preset, gamma, epochs, cfg.seed, cfg.device, cfg.progress,
                    say=lambda m: _say(f"train: {m}"))
 
 
@@ -108,6 +111,14 @@ def run_demo(cfg: DemoConfig) -> Path:
     prep1 = _timed(cfg, "prepare (single-band reference)",
                    lambda: prepare(data, cfg.out / "prepared_single", bands=BandSpec.single(cfg.single_reference),
                                    seed=cfg.seed, progress=cfg.progress, overwrite=True, say=sayp))
+    closed = cfg.out / "model_pca"
+    _timed(cfg, "closed-form model (train --preset pca)", lambda: _train(cfg, prep, closed, 1.0, preset="pca"))
+    from .demo_report import write_closed_form_report
+
+    early = _timed(cfg, "closed-form report", lambda: write_closed_form_report(cfg, prep, closed))
+    cfg.timings["first result"] = time.perf_counter() - t_all
+    _say(f"first result after {cfg.timings['first result'] / 60:.1f} min: the closed-form model {closed} "
+         f"(report: {early}; explore it: spectralmesh studio --model {closed}); the networks follow")
     runs = {}
     for g in cfg.gammas:
         run = cfg.out / f"model_gamma{g:g}"
@@ -117,7 +128,7 @@ def run_demo(cfg: DemoConfig) -> Path:
     _timed(cfg, "train single-band reference", lambda: _train(cfg, prep1, single, 1.0))
     from .demo_report import write_demo_report
 
-    report = _timed(cfg, "applications + report", lambda: write_demo_report(cfg, prep, runs, single))
+    report = _timed(cfg, "applications + report", lambda: write_demo_report(cfg, prep, runs, single, closed))
     cfg.timings["total"] = time.perf_counter() - t_all
     write_json(cfg.out / "timings.json", cfg.timings)
     _say(f"done in {cfg.timings['total'] / 60:.1f} min: {report}")

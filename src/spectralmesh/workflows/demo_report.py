@@ -26,18 +26,40 @@ def split_metrics(model: MeshModel, prepared: Path) -> dict[str, dict]:
     return out
 
 
-def write_demo_report(cfg, prepared: Path, runs: dict[float, Path], single: Path) -> Path:
-    from ..render import Framing, figure_reconstruction_rows
+CLOSED_FORM = "closed form (train --preset pca)"
+_REC_HEAD = ["model"] + [f"{s} {h}" for s in ("train", "test") for h in ("L1 x1e-3", "DAME* x1e-2", "|Δθ| x1e-2")]
+_SWAP_NOTE = ("Test pairs (A, B): decode [Z_high(B) | Z_low(A)] and compare with the generator's mesh of A's identity "
+              "and expression with B's wrinkles and pores; beside it the reconstruction error of that true mesh; "
+              "leakage: the other band's change when one band's code is swapped, relative to swapping that band's "
+              "own code (0 = none); detail transferred: the share of the true change T - A that the swap adds to A's "
+              "reconstruction (1 = the detail moved exactly, 0 = not at all).")
+_SWAP_HEAD = ["model", "swap L1 x1e-3", "swap DAME* x1e-2", "rec. of truth L1", "rec. of truth DAME*",
+              "detail transferred", "leak high→low", "leak low→high"]
 
-    out = Path(cfg.out)
-    figs = out / "figures"
-    figs.mkdir(parents=True, exist_ok=True)
+
+def _rec_row(label: str, sm: dict) -> list:
+    return [label] + [sm[s][k] for s in ("train", "test") for k in ("l1_x1e3", "dame_x1e2", "dihedral_x1e2")]
+
+
+def _swap_rows(cfg, prepared: Path, labelled: dict[str, MeshModel]) -> tuple[list, dict]:
+    """Band swaps of the test pairs against the generator's truth, one row per model."""
+    from ..eval.swap import band_swap_scores
+    from ..prepared import split_names
+
+    names = split_names(prepared, "test")
+    rows, swaps = [], {}
+    for key, (label, m) in labelled.items():
+        r = band_swap_scores(m, Path(cfg.out) / "data", names)
+        swaps[key] = r
+        rows.append([label, r["swap"]["l1_x1e3"], r["swap"]["dame_x1e2"],
+                     r["reconstruct_truth"]["l1_x1e3"], r["reconstruct_truth"]["dame_x1e2"],
+                     "—" if r["detail_transferred"] is None else r["detail_transferred"],
+                     r["leak_high_to_low"], r["leak_low_to_high"]])
+    return rows, swaps
+
+
+def _header(cfg, prepared: Path, preset: str) -> tuple[HtmlReport, dict, str]:
     meta = read_prepared_meta(prepared)
-    models = {g: MeshModel.load(r) for g, r in runs.items()}
-    ref_model = MeshModel.load(single)
-    test = load_aligned(prepared, "test")
-    F = next(iter(models.values())).faces
-    preset = next(iter(models.values())).net.config.get("preset_description", cfg.preset)
     high = next((b for b in meta["bands"] if b["name"] == "high"), None)
     norm = "per vertex" if high and high.get("options", {}).get("per_vertex") else "per channel"
     kind = "multi-frequency ICT-FaceKit" if getattr(cfg, "data", "ict") == "ict-multi" else "ICT-FaceKit"
@@ -45,18 +67,72 @@ def write_demo_report(cfg, prepared: Path, runs: dict[float, Path], single: Path
     rep.text(f"Dataset: {meta['n_meshes']} {kind} heads ({meta['n_vertices']} vertices, {meta['n_faces']} triangles), "
              f"split {', '.join(f'{s} {len(v)}' for s, v in meta['splits'].items())}; k = {meta['k']}; "
              f"training preset {preset}; high band: DR normalised {norm}. {SCORE_NOTE}")
+    return rep, meta, norm
+
+
+def write_closed_form_report(cfg, prepared: Path, closed: Path) -> Path:
+    """The demo's first result (``report_closed_form.html``), written before any network trains: the
+    closed-form model (``train --preset pca``, the reference every network is measured against):
+    reconstruction metrics, test reconstructions, and on an ict-multi set the band swaps."""
+    from ..render import Framing, figure_reconstruction_rows
+
+    out = Path(cfg.out)
+    figs = out / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
+    model = MeshModel.load(closed)
+    rep, _, _ = _header(cfg, prepared, "pca (closed form, no training steps)")
+    rep.text("The first result of the demo: the closed-form model of the prepared data. The networks are "
+             f"training now; report.html shows them beside this model. Explore it: "
+             f"spectralmesh studio --model {closed}", cls="note")
+    sm = split_metrics(model, prepared)
+    results = {"model": str(closed), "metrics": sm}
+    rep.heading("Reconstruction (paper 7.1)")
+    rep.table(_REC_HEAD, [_rec_row(CLOSED_FORM, sm)], fmt="{:.3f}")
+    test = load_aligned(prepared, "test")
+    order = np.argsort(l1_error(model.reconstruct(test), test))
+    pick = [int(order[-1]), int(order[len(order) // 2]), int(order[0])]
+    fr = Framing.from_meshes([test[i] for i in pick], view="three_quarter", aspect=TILE[0] / TILE[1])
+    figure_reconstruction_rows(test[pick], {"closed form": model.reconstruct(test[pick])}, model.faces, framing=fr,
+                               size=TILE, row_labels=["worst", "median", "best"], title="test reconstructions",
+                               path=figs / "reconstructions_closed_form.png")
+    rep.heading("Test reconstructions")
+    rep.image(figs / "reconstructions_closed_form.png", "Ground truth, reconstruction, per-vertex L1, per-vertex DAME.")
+    if getattr(cfg, "data", "ict") == "ict-multi":
+        rep.heading("Band swap against the truth (detail transfer)")
+        rep.text(_SWAP_NOTE, cls="note")
+        rows, swaps = _swap_rows(cfg, prepared, {"closed form": (CLOSED_FORM, model)})
+        rep.table(_SWAP_HEAD, rows, fmt="{:.3f}")
+        results["band_swap"] = swaps
+    write_json(out / "results_closed_form.json", results)
+    return rep.write(out / "report_closed_form.html")
+
+
+def write_demo_report(cfg, prepared: Path, runs: dict[float, Path], single: Path, closed: Path | None = None) -> Path:
+    from ..render import Framing, figure_reconstruction_rows
+
+    out = Path(cfg.out)
+    figs = out / "figures"
+    figs.mkdir(parents=True, exist_ok=True)
+    models = {g: MeshModel.load(r) for g, r in runs.items()}
+    ref_model = MeshModel.load(single)
+    closed_model = MeshModel.load(closed) if closed is not None else None
+    test = load_aligned(prepared, "test")
+    F = next(iter(models.values())).faces
+    preset = next(iter(models.values())).net.config.get("preset_description", cfg.preset)
+    rep, meta, norm = _header(cfg, prepared, preset)
 
     # ---- metrics
     results = {"timings": cfg.timings, "preset": preset, "dr_normalisation": norm, "models": {}}
     rows = []
-    for g, m in list(models.items()) + [("single", ref_model)]:
+    listed = list(models.items()) + ([("closed", closed_model)] if closed_model is not None else []) + [("single", ref_model)]
+    for g, m in listed:
         sm = split_metrics(m, prepared if g != "single" else Path(cfg.out) / "prepared_single")
-        label = f"spectral, gamma={g:g}" if g != "single" else f"single-band VAE ({cfg.single_reference}, Z=64)"
+        label = {"single": f"single-band VAE ({cfg.single_reference}, Z=64)", "closed": CLOSED_FORM}.get(
+            g, f"spectral, gamma={g:g}" if not isinstance(g, str) else g)
         results["models"][label] = sm
-        rows.append([label] + [sm[s][k] for s in ("train", "test") for k in ("l1_x1e3", "dame_x1e2", "dihedral_x1e2")])
+        rows.append(_rec_row(label, sm))
     rep.heading("Reconstruction (paper 7.1)")
-    rep.table(["model"] + [f"{s} {h}" for s in ("train", "test") for h in ("L1 x1e-3", "DAME* x1e-2", "|Δθ| x1e-2")],
-              rows, fmt="{:.3f}")
+    rep.table(_REC_HEAD, rows, fmt="{:.3f}")
 
     # ---- loss curves
     csvs = {f"gamma={g:g}": r / "losses.csv" for g, r in runs.items() if (r / "losses.csv").is_file()}
@@ -110,25 +186,13 @@ def write_demo_report(cfg, prepared: Path, runs: dict[float, Path], single: Path
     results["disentanglement"] = dis
 
     if getattr(cfg, "data", "ict") == "ict-multi":
-        from ..eval.swap import band_swap_scores
-        from ..prepared import split_names
-
         rep.heading("Band swap against the truth (detail transfer)")
-        rep.text("Test pairs (A, B): decode [Z_high(B) | Z_low(A)] and compare with the generator's mesh of A's identity "
-                 "and expression with B's wrinkles and pores; beside it the reconstruction error of that true mesh; "
-                 "leakage: the other band's change when one band's code is swapped, relative to swapping that band's "
-                 "own code (0 = none); detail transferred: the share of the true change T - A that the swap adds to A's "
-                 "reconstruction (1 = the detail moved exactly, 0 = not at all).", cls="note")
-        names = split_names(prepared, "test")
-        srows, swaps = [], {}
-        for g, m in models.items():
-            r = band_swap_scores(m, cfg.out / "data", names)
-            swaps[f"gamma={g:g}"] = r
-            srows.append([f"spectral gamma={g:g}", r["swap"]["l1_x1e3"], r["swap"]["dame_x1e2"],
-                          r["reconstruct_truth"]["l1_x1e3"], r["reconstruct_truth"]["dame_x1e2"],
-                          "—" if r["detail_transferred"] is None else r["detail_transferred"], r["leak_high_to_low"], r["leak_low_to_high"]])
-        rep.table(["model", "swap L1 x1e-3", "swap DAME* x1e-2", "rec. of truth L1", "rec. of truth DAME*",
-                   "detail transferred", "leak high→low", "leak low→high"], srows, fmt="{:.3f}")
+        rep.text(_SWAP_NOTE, cls="note")
+        labelled_swaps = {f"gamma={g:g}": (f"spectral gamma={g:g}", m) for g, m in models.items()}
+        if closed_model is not None:
+            labelled_swaps["closed form"] = (CLOSED_FORM, closed_model)
+        srows, swaps = _swap_rows(cfg, prepared, labelled_swaps)
+        rep.table(_SWAP_HEAD, srows, fmt="{:.3f}")
         results["band_swap"] = swaps
 
     rep.heading("Samples: variety")
