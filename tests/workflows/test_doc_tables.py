@@ -164,3 +164,22 @@ def test_bad_blocks_are_one_error(tmp_path, capsys, source, kind, options, match
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("spectralmesh: error: x.md: table ") and match in err[0]
     assert md.read_text() == before
+
+
+def test_demo_timings_table(tmp_path):
+    """The README's `make demo` times: set-up, the demo's steps, the first result since the start."""
+    import json
+
+    from spectralmesh.workflows.doc_tables import render
+
+    (tmp_path / "t.json").write_text(json.dumps({"wall_s": 1500.0, "setup_s": 60.0, "steps": {
+        "dataset": 20.0, "first result": 50.0, "train gamma=1": 600.0, "total": 1440.0}}))
+    text = render(tmp_path, "t.json", "demo-timings")
+    assert text.startswith("Written by `python -m spectralmesh.workflows.doc_tables write` from `t.json`.")
+    rows = {c[0]: c[1:] for c in ([x.strip() for x in line.strip("|").split("|")] for line in text.splitlines()[4:])}
+    assert rows["set-up (.venv, install)"] == ["60.0", "1.0"]
+    assert rows["**first result** (closed-form model, its report and the studio command), since the start"][0] == "110.0"
+    assert rows["**whole `make demo`**"][0] == "1500.0" and "total" not in rows and "dataset" in rows
+    (tmp_path / "bad.json").write_text(json.dumps({"wall_s": 1.0, "steps": {}}))
+    with pytest.raises(SpectralMeshError, match=re.escape("bad.json: not a demo timings file")):
+        render(tmp_path, "bad.json", "demo-timings")
