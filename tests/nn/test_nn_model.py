@@ -266,17 +266,23 @@ def test_coarser_conditioning_only_the_detail_sees_the_shape(hier):
     assert back.condition_on == cmap
 
 
-def test_linear_path_model_encodes_and_decodes_through_pca(hier):
-    """With linear_path the model at its PCA start reconstructs the training features' PCA part,
-    and its low decoder's linear part reads only the low code."""
+def _pca_start_model(hier, n_meshes: int):
+    """A small linear-path model at its closed-form start on ``n_meshes`` random feature sets:
+    (model, features, what init_linear_path fitted)."""
     torch.manual_seed(0)
     cfg = ModelConfig(bands=BANDS2, n_vertices=hier.sizes[0], hidden=[4, 8, 8, 8], n_basis=5, gamma=1.0,
                       vertex_bias=True, linear_path=True)
     model = SpectralMeshVAE(cfg, hier)
-    feats = _features(model, B=6)
+    feats = _features(model, B=n_meshes)
     model.init_vertex_bias({b: t.mean(0) for b, t in feats.items()})
-    scale = {b.name: torch.ones(1, b.channels) for b in cfg.bands}
-    info = model.init_linear_path(feats, scale)
+    info = model.init_linear_path(feats, {b.name: torch.ones(1, b.channels) for b in cfg.bands})
+    return model, feats, info
+
+
+def test_linear_path_model_encodes_and_decodes_through_pca(hier):
+    """With linear_path the model at its PCA start reconstructs the training features' PCA part,
+    and its low decoder's linear part reads only the low code."""
+    model, feats, info = _pca_start_model(hier, 6)
     assert all(v["components"] == 5 for v in info.values())  # n - 1 = 5 < 32: exact on the 6 meshes
     model.eval()
     with torch.no_grad():
@@ -290,13 +296,7 @@ def test_skip_idle_is_exact_at_the_start_and_off_once_the_graph_path_moves(hier)
     """At the closed-form start (gate 0, zeroed last decoder block) both graph paths are idle;
     skipping them gives the same codes and features to the bit. Once a weight of the last block
     moves, the decoder is no longer idle; in training mode nothing is skipped."""
-    torch.manual_seed(0)
-    cfg = ModelConfig(bands=BANDS2, n_vertices=hier.sizes[0], hidden=[4, 8, 8, 8], n_basis=5, gamma=1.0,
-                      vertex_bias=True, linear_path=True)
-    model = SpectralMeshVAE(cfg, hier)
-    feats = _features(model, B=5)
-    model.init_vertex_bias({b: t.mean(0) for b, t in feats.items()})
-    model.init_linear_path(feats, {b.name: torch.ones(1, b.channels) for b in cfg.bands})
+    model, feats, _ = _pca_start_model(hier, 5)
     model.eval()
 
     def run():

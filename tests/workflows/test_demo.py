@@ -6,7 +6,7 @@ from spectralmesh.workflows.demo import DemoConfig, run_demo
 
 def test_demo_small_end_to_end(tmp_path, ict_root):
     cfg = DemoConfig(out=tmp_path / "demo", n=10, data="ict", seed=0, k=50, preset="tiny", epochs=1, src=str(ict_root),
-                     device="cpu", n_edits=2, grid_steps=2, edit_columns=1, progress=False)
+                     device="cpu", n_edits=2, grid_steps=2, edit_columns=1, progress=False, tile_scale=0.5)
     report = run_demo(cfg)
     html = report.read_text()
     assert report.name == "report.html" and html.count("data:image/png;base64,") >= 8
@@ -32,7 +32,7 @@ def test_demo_small_end_to_end(tmp_path, ict_root):
 
 def test_demo_on_the_multi_frequency_set_reports_swaps(tmp_path, ict_root):
     cfg = DemoConfig(out=tmp_path / "demo", n=20, seed=0, k=30, preset="tiny", epochs=1, src=str(ict_root),
-                     device="cpu", n_edits=2, grid_steps=2, edit_columns=1, progress=False)
+                     device="cpu", n_edits=2, grid_steps=2, edit_columns=1, progress=False, tile_scale=0.5)
     assert cfg.data == "ict-multi"
     run_demo(cfg)
     res = json.loads((tmp_path / "demo" / "results.json").read_text())

@@ -13,7 +13,7 @@ def test_evaluate_tiny_on_12_heads(tmp_path, ict_root):
     # test; euclidean: Table 2), to keep CI short: every default variant runs in this file
     variants = tuple(v for v in DEFAULT_VARIANTS if v not in ("ours", "ours_g04", "spectral_pca", "euclidean"))
     cfg = EvalConfig(dataset=data, out=tmp_path / "eval", preset="tiny", epochs=1, k=50, device="cpu", progress=False,
-                     variants=variants, figure_steps=3)
+                     variants=variants, figure_steps=3, edit_columns=1, tile_scale=0.5)
     summary = evaluate(cfg)
     doc = json.loads((tmp_path / "eval" / "results.json").read_text())
     assert doc == json.loads(json.dumps(summary))
@@ -39,7 +39,8 @@ def test_evaluate_on_a_multi_frequency_set_reports_swaps_and_figures(tmp_path, i
 
     data = build_ict_multi_dataset(tmp_path / "data", n=10, seed=1, src=ict_root, progress=False)
     cfg = EvalConfig(dataset=data, out=tmp_path / "eval", preset="tiny", epochs=1, k=30, device="cpu",
-                     variants=("ours", "ours_g04", "ours_hv", "spectral_pca", "pca64"), progress=False, figure_steps=3)
+                     variants=("ours", "ours_g04", "ours_hv", "spectral_pca", "pca64"), progress=False, figure_steps=3,
+                     edit_columns=1, tile_scale=0.5)
     summary = evaluate(cfg)
     apps = summary["applications"]
     assert set(apps["band_swap"]) == {"ours γ=1", "ours γ=0.4", "ours γ=1, high per vertex", "spectral PCA"}
@@ -71,7 +72,7 @@ def test_evaluate_table2_architectures(tmp_path, ict_root):
     # the four other architectures; "ours" (and its figures) runs in the tests above, to keep CI short
     variants = tuple(v for v in TABLE2_VARIANTS if v != "ours")
     cfg = EvalConfig(dataset=data, out=tmp_path / "eval", preset="tiny", epochs=1, k=30, device="cpu",
-                     variants=variants, progress=False)
+                     variants=variants, progress=False, tile_scale=0.5)
     summary = evaluate(cfg)
     assert set(summary["variants"]) == set(variants) and len(variants) == 4
     report = (tmp_path / "eval" / "report.md").read_text()

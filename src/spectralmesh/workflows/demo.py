@@ -33,6 +33,7 @@ class DemoConfig:
     n_edits: int = 8
     grid_steps: int = 5  # α × β interpolation grid size (eq. 10)
     edit_columns: int = 4  # edits shown per band and model
+    tile_scale: float = 1.0  # size of every figure tile against the default (0.5: a quarter of the pixels)
     progress: bool = True
     timings: dict = field(default_factory=dict)
 

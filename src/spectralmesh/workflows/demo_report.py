@@ -13,7 +13,7 @@ from ..metrics.scoring import NOTE as SCORE_NOTE
 from ..metrics.scoring import score_reconstructions
 from ..prepared import load_aligned, read_prepared_meta
 from ..report import HtmlReport, plot_loss_curves
-from .figures import TILE
+from .figures import TILE, scaled
 
 
 def split_metrics(model: MeshModel, prepared: Path) -> dict[str, dict]:
@@ -80,6 +80,7 @@ def write_closed_form_report(cfg, prepared: Path, closed: Path) -> Path:
     figs = out / "figures"
     figs.mkdir(parents=True, exist_ok=True)
     model = MeshModel.load(closed)
+    tile = scaled(TILE, cfg.tile_scale)
     rep, _, _ = _header(cfg, prepared, "pca (closed form, no training steps)")
     rep.text("The first result of the demo: the closed-form model of the prepared data. The networks are "
              f"training now; report.html shows them beside this model. Explore it: "
@@ -91,9 +92,9 @@ def write_closed_form_report(cfg, prepared: Path, closed: Path) -> Path:
     test = load_aligned(prepared, "test")
     order = np.argsort(l1_error(model.reconstruct(test), test))
     pick = [int(order[-1]), int(order[len(order) // 2]), int(order[0])]
-    fr = Framing.from_meshes([test[i] for i in pick], view="three_quarter", aspect=TILE[0] / TILE[1])
+    fr = Framing.from_meshes([test[i] for i in pick], view="three_quarter", aspect=tile[0] / tile[1])
     figure_reconstruction_rows(test[pick], {"closed form": model.reconstruct(test[pick])}, model.faces, framing=fr,
-                               size=TILE, row_labels=["worst", "median", "best"], title="test reconstructions",
+                               size=tile, row_labels=["worst", "median", "best"], title="test reconstructions",
                                path=figs / "reconstructions_closed_form.png")
     rep.heading("Test reconstructions")
     rep.image(figs / "reconstructions_closed_form.png", "Ground truth, reconstruction, per-vertex L1, per-vertex DAME.")
@@ -116,6 +117,7 @@ def write_demo_report(cfg, prepared: Path, runs: dict[float, Path], single: Path
     models = {g: MeshModel.load(r) for g, r in runs.items()}
     ref_model = MeshModel.load(single)
     closed_model = MeshModel.load(closed) if closed is not None else None
+    tile = scaled(TILE, cfg.tile_scale)
     test = load_aligned(prepared, "test")
     F = next(iter(models.values())).faces
     preset = next(iter(models.values())).net.config.get("preset_description", cfg.preset)
@@ -149,8 +151,8 @@ def write_demo_report(cfg, prepared: Path, runs: dict[float, Path], single: Path
     pick = [int(order[-1]), int(order[len(order) // 2]), int(order[0])]
     recs = {f"gamma={g:g}": m.reconstruct(test[pick]) for g, m in models.items()}
     recs["single"] = ref_model.reconstruct(test[pick])
-    fr = Framing.from_meshes([test[i] for i in pick], view="three_quarter", aspect=TILE[0] / TILE[1])
-    p = figure_reconstruction_rows(test[pick], recs, F, framing=fr, size=TILE,
+    fr = Framing.from_meshes([test[i] for i in pick], view="three_quarter", aspect=tile[0] / tile[1])
+    p = figure_reconstruction_rows(test[pick], recs, F, framing=fr, size=tile,
                                    row_labels=["worst", "median", "best"], title="test reconstructions",
                                    path=figs / "reconstructions.png")
     rep.heading("Test reconstructions (like Figures 4-5)")
@@ -162,10 +164,10 @@ def write_demo_report(cfg, prepared: Path, runs: dict[float, Path], single: Path
     labelled = {f"gamma = {g:g}": m for g, m in models.items()}
     rep.heading("Multi-frequency interpolation (eq. 10, Figure 9)")
     A, B = test[pick[1]], test[pick[0]]
-    for path, caption in interpolation_figures(labelled, A, B, cfg.grid_steps, figs, TILE):
+    for path, caption in interpolation_figures(labelled, A, B, cfg.grid_steps, figs, tile):
         rep.image(path, caption)
     rep.heading("Band edits (Figure 10): one band's code resampled, the other kept")
-    for path, caption in edit_figures(labelled, A, cfg.edit_columns, cfg.seed, figs, TILE):
+    for path, caption in edit_figures(labelled, A, cfg.edit_columns, cfg.seed, figs, tile):
         rep.image(path, caption)
 
     # ---- disentanglement, measured

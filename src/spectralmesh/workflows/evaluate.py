@@ -96,6 +96,8 @@ class EvalConfig:
     precision: str | None = None  # override of the preset's precision (e.g. bf16 for the paper preset on a CPU)
     threads: int | None = None
     figure_steps: int = 5  # steps of the eq. 10 interpolation figures (steps x steps renders per model)
+    edit_columns: int = 4  # edits shown per band and model (Figure 10)
+    tile_scale: float = 1.0  # size of every figure tile against the default (0.5: a quarter of the pixels)
 
 
 def _say(msg: str) -> None:
@@ -285,7 +287,7 @@ def _applications(cfg: EvalConfig, results: dict) -> dict:
     factors) the band swaps, for the two-band models among the variants."""
     from ..apps.model import MeshModel
     from ..prepared import load_aligned, split_names
-    from .figures import disentanglement_rows, diversity_rows, edit_figures, interpolation_figures
+    from .figures import TILE, disentanglement_rows, diversity_rows, edit_figures, interpolation_figures, scaled
 
     two = [v for v in GAMMA if v in results]
     if not two:
@@ -297,7 +299,9 @@ def _applications(cfg: EvalConfig, results: dict) -> dict:
     figs.mkdir(parents=True, exist_ok=True)
     order = np.argsort(results[two[0]]["splits"]["test"]["per_mesh_l1_x1e3"])
     A, B = test[int(order[len(order) // 2])], test[int(order[-1])]
-    out = {"figures": interpolation_figures(models, A, B, cfg.figure_steps, figs) + edit_figures(models, A, 4, cfg.seed, figs)}
+    tile = scaled(TILE, cfg.tile_scale)
+    out = {"figures": interpolation_figures(models, A, B, cfg.figure_steps, figs, tile)
+           + edit_figures(models, A, cfg.edit_columns, cfg.seed, figs, tile)}
     rows, raw = disentanglement_rows(models, test[: min(8, len(test))], n_edits=8, seed=cfg.seed)
     out["disentanglement_rows"], out["disentanglement"] = rows, raw
     rows, raw = diversity_rows(models, load_aligned(prep, "train"), seed=cfg.seed)
@@ -313,7 +317,7 @@ def _applications(cfg: EvalConfig, results: dict) -> dict:
         out["band_swap"] = {label: band_swap_scores(m, cfg.dataset, names) for label, m in models.items()}
         from .figures import swap_figures
 
-        out["figures"] += swap_figures(models, cfg.dataset, names, figs)
+        out["figures"] += swap_figures(models, cfg.dataset, names, figs, tile=scaled((260, 300), cfg.tile_scale))
         _say(f"band swaps on {len(names)} test pairs: " + "; ".join(
             f"{lab} swap L1 {r['swap']['l1_x1e3']:.3f}e-3, leak high->low {r['leak_high_to_low']:.3f}"
             for lab, r in out["band_swap"].items()))

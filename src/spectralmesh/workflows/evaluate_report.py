@@ -124,9 +124,11 @@ def _render_rows(cfg, results: dict, prepared_of) -> list[str]:
         recs[SHORT.get(v, v)] = m.reconstruct(A)
     if F is None:
         return []
-    TILE = (200, 240)
-    fr = Framing.from_meshes(list(A), view="three_quarter", aspect=TILE[0] / TILE[1])
-    figure_reconstruction_rows(A, recs, F, framing=fr, size=TILE, show_l1=False, show_dame=True,
+    from .figures import scaled
+
+    tile = scaled((200, 240), cfg.tile_scale)
+    fr = Framing.from_meshes(list(A), view="three_quarter", aspect=tile[0] / tile[1])
+    figure_reconstruction_rows(A, recs, F, framing=fr, size=tile, show_l1=False, show_dame=True,
                                row_labels=["worst test", "median test"], title="test reconstructions and DAME*",
                                path=out / "render_rows.png")
     return ["## Worst and median test meshes (by our L1)", "", "![renders](render_rows.png)", ""]

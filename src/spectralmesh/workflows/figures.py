@@ -16,6 +16,17 @@ import numpy as np
 TILE = (220, 260)
 
 
+def scaled(tile: tuple[int, int], scale: float) -> tuple[int, int]:
+    """A figure tile (width, height) times ``scale`` (at least 32 pixels a side): smaller reports."""
+    import math
+
+    from ..errors import SpectralMeshError
+
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale) or scale <= 0:
+        raise SpectralMeshError(f"tile_scale {scale!r}: must be a number > 0")
+    return (max(32, round(tile[0] * scale)), max(32, round(tile[1] * scale)))
+
+
 def interpolation_figures(models: dict[str, object], A: np.ndarray, B: np.ndarray, steps: int, figs: Path,
                           tile=TILE) -> list[tuple[Path, str]]:
     from ..apps.interpolate import interpolation_grid, vertex_interpolation
