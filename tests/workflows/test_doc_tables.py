@@ -57,6 +57,7 @@ def _docs_copy(tmp_path: Path) -> Path:
         shutil.copyfile(ROOT / doc, tmp_path / doc)
     shutil.copytree(ROOT / "docs" / "evaluation", tmp_path / "docs" / "evaluation",
                     ignore=shutil.ignore_patterns("*.png"))
+    shutil.copyfile(ROOT / "docs" / "demo_timings.json", tmp_path / "docs" / "demo_timings.json")
     return tmp_path
 
 
@@ -183,3 +184,20 @@ def test_demo_timings_table(tmp_path):
     (tmp_path / "bad.json").write_text(json.dumps({"wall_s": 1.0, "steps": {}}))
     with pytest.raises(SpectralMeshError, match=re.escape("bad.json: not a demo timings file")):
         render(tmp_path, "bad.json", "demo-timings")
+
+
+def test_detail_oracle_table(tmp_path):
+    import json
+
+    from spectralmesh.workflows.doc_tables import render
+
+    tau = {"tau_mean": 0.5, "tau_median": 0.55, "tau_sd": 0.2}
+    (tmp_path / "oracle_a.json").write_text(json.dumps({"data": "a", "prepared": "p", "pairs": 3, "wrinkles": tau,
+                                                        "pores": {**tau, "tau_mean": 0.25}, "energy_wrinkles": 0.6}))
+    text = render(tmp_path, ".", "detail-oracle")
+    assert "| a (`p`, 3 pairs) | 0.500 (median 0.550, sd 0.20) | 0.250 | 0.600 |" in text
+    (tmp_path / "oracle_b.json").write_text(json.dumps({"data": "b"}))
+    with pytest.raises(SpectralMeshError, match=re.escape("oracle_b.json: not a detail-oracle result")):
+        render(tmp_path, ".", "detail-oracle")
+    with pytest.raises(SpectralMeshError, match="no oracle_"):
+        render(tmp_path / "nowhere", ".", "detail-oracle")

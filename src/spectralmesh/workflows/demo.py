@@ -156,4 +156,4 @@ def timings_table(path: str | Path) -> str:
              ("**whole `make demo`**", wall)]
     lines = ["| step | seconds | minutes |", "|---|---|---|"]
     lines += [f"| {k} | {v:.1f} | {v / 60:.1f} |" for k, v in rows]
-    return "\n".join(lines)
+    return "\n".join(lines) + "\n"

@@ -277,7 +277,7 @@ def render(root: str | Path, source: str, kind: str, options: str = "") -> str:
     opts = _options(options)
     allowed = {"metrics": {"rows", "cols", "label", "first", "best"}, "ablation": {"names"},
                "ablation-bands": {"names"}, "choose-k": {"part"}, "bands": {"part", "presets"},
-               "learning-curve": set(), "demo-timings": set()}
+               "learning-curve": set(), "demo-timings": set(), "detail-oracle": set()}
     if kind not in allowed:
         raise SpectralMeshError(f"unknown table kind {kind!r} (choose from {', '.join(allowed)})")
     bad = set(opts) - allowed[kind]
@@ -307,6 +307,11 @@ def render(root: str | Path, source: str, kind: str, options: str = "") -> str:
 
         text = lc_table(root / source)
         files = [f"`{source.rstrip('/')}/n*_*.json`"]
+    elif kind == "detail-oracle":
+        from .learning_curve import oracle_table
+
+        text = oracle_table(root / source)
+        files = [f"`{source.rstrip('/')}/oracle_*.json`"]
     elif kind == "demo-timings":
         from .demo import timings_table
 
