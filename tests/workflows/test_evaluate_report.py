@@ -25,7 +25,7 @@ def _results(tiny_models):
 def _write(tmp_path, tiny_models):
     from spectralmesh.workflows.evaluate_report import write_eval_report
 
-    cfg = SimpleNamespace(out=tmp_path, dataset=tiny_models["data"], k=50, seed=0)
+    cfg = SimpleNamespace(out=tmp_path, dataset=tiny_models["data"], k=50, seed=0, tile_scale=1.0)
     return write_eval_report(cfg, _results(tiny_models), {"preset": "tiny"}, None,
                              prepared_of=lambda out, variant: tiny_models["prep"])
 
