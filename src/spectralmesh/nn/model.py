@@ -198,7 +198,9 @@ class SpectralMeshVAE(nn.Module):
         self.linear = nn.ModuleDict({
             b.name: LinearBandPath(config.n_vertices, b.channels, config.n_latent, b.latent_channels)
             for b in config.bands}) if config.linear_path else None
-        self._idle: dict[str, dict] = {"encoders": set(), "decoders": {}}  # skip_idle(); empty: run every path
+        # skip_idle(): bands whose graph encoder is skipped, and the constant output of each idle decoder
+        self._idle_encoders: set[str] = set()
+        self._idle_decoders: dict[str, torch.Tensor] = {}
         self.latent_slices: dict[str, slice] = {}
         c0 = 0
         for b in config.bands:
@@ -264,16 +266,11 @@ class SpectralMeshVAE(nn.Module):
         the bit: an idle encoder adds ``0 * mu_graph``, an idle decoder is its constant output,
         computed here once). Never in training mode; call again after the weights change.
         Returns what is skipped."""
-        self._idle = {"encoders": set(), "decoders": {}}
-        if not on:
-            return {"encoders": [], "decoders": []}
-        idle = self.idle_paths()
-        self._idle["encoders"] = set(idle["encoders"])
-        n_lat, cz = self.latent_shape
+        idle = self.idle_paths() if on else {"encoders": [], "decoders": []}
+        self._idle_encoders = set(idle["encoders"])
         p = next(self.parameters())
-        for n in idle["decoders"]:
-            z0 = torch.zeros(n_lat, 1, cz, dtype=p.dtype, device=p.device)
-            self._idle["decoders"][n] = self.decoders[n](z0).transpose(0, 1).contiguous()  # (1, N, C)
+        z0 = torch.zeros(*self.latent_shape, dtype=p.dtype, device=p.device).unsqueeze(1)  # (n_latent, 1, C_Z)
+        self._idle_decoders = {n: self.decoders[n](z0).transpose(0, 1).contiguous() for n in idle["decoders"]}  # (1, N, C)
         return idle
 
     # --- encoder side -----------------------------------------------------------------
@@ -286,7 +283,7 @@ class SpectralMeshVAE(nn.Module):
             x = features[name]
             if x.dim() != 3 or x.shape[1] != self.config.n_vertices:
                 raise SpectralMeshError(f"model: band '{name}' features must be (B, {self.config.n_vertices}, C), got {tuple(x.shape)}")
-            if name in self._idle["encoders"] and not self.training:  # g_b = 0: the graph statistics add 0
+            if name in self._idle_encoders and not self.training:  # g_b = 0: the graph statistics add 0
                 shape = (len(x), *self.linear[name].code_shape)
                 mu = logvar = torch.zeros(shape, dtype=torch.float32, device=x.device)
             else:
@@ -343,7 +340,7 @@ class SpectralMeshVAE(nn.Module):
         return torch.cat(cols, dim=-1)
 
     def _run_decoder(self, name: str, zin: torch.Tensor) -> torch.Tensor:
-        const = None if self.training else self._idle["decoders"].get(name)
+        const = None if self.training else self._idle_decoders.get(name)
         if const is not None:  # skip_idle: this decoder's output does not depend on zin
             out = const.expand(len(zin), -1, -1)
         else:

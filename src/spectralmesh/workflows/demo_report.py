@@ -58,7 +58,8 @@ def _swap_rows(cfg, prepared: Path, labelled: dict[str, MeshModel]) -> tuple[lis
     return rows, swaps
 
 
-def _header(cfg, prepared: Path, preset: str) -> tuple[HtmlReport, dict, str]:
+def _header(cfg, prepared: Path, preset: str) -> tuple[HtmlReport, str]:
+    """The report with its title and data line; and the high band's DR normalisation (per vertex or channel)."""
     meta = read_prepared_meta(prepared)
     high = next((b for b in meta["bands"] if b["name"] == "high"), None)
     norm = "per vertex" if high and high.get("options", {}).get("per_vertex") else "per channel"
@@ -67,7 +68,7 @@ def _header(cfg, prepared: Path, preset: str) -> tuple[HtmlReport, dict, str]:
     rep.text(f"Dataset: {meta['n_meshes']} {kind} heads ({meta['n_vertices']} vertices, {meta['n_faces']} triangles), "
              f"split {', '.join(f'{s} {len(v)}' for s, v in meta['splits'].items())}; k = {meta['k']}; "
              f"training preset {preset}; high band: DR normalised {norm}. {SCORE_NOTE}")
-    return rep, meta, norm
+    return rep, norm
 
 
 def write_closed_form_report(cfg, prepared: Path, closed: Path) -> Path:
@@ -81,7 +82,7 @@ def write_closed_form_report(cfg, prepared: Path, closed: Path) -> Path:
     figs.mkdir(parents=True, exist_ok=True)
     model = MeshModel.load(closed)
     tile = scaled(TILE, cfg.tile_scale)
-    rep, _, _ = _header(cfg, prepared, "pca (closed form, no training steps)")
+    rep, _ = _header(cfg, prepared, "pca (closed form, no training steps)")
     rep.text("The first result of the demo: the closed-form model of the prepared data. The networks are "
              f"training now; report.html shows them beside this model. Explore it: "
              f"spectralmesh studio --model {closed}", cls="note")
@@ -90,10 +91,11 @@ def write_closed_form_report(cfg, prepared: Path, closed: Path) -> Path:
     rep.heading("Reconstruction (paper 7.1)")
     rep.table(_REC_HEAD, [_rec_row(CLOSED_FORM, sm)], fmt="{:.3f}")
     test = load_aligned(prepared, "test")
-    order = np.argsort(l1_error(model.reconstruct(test), test))
+    R = model.reconstruct(test)
+    order = np.argsort(l1_error(R, test))
     pick = [int(order[-1]), int(order[len(order) // 2]), int(order[0])]
     fr = Framing.from_meshes([test[i] for i in pick], view="three_quarter", aspect=tile[0] / tile[1])
-    figure_reconstruction_rows(test[pick], {"closed form": model.reconstruct(test[pick])}, model.faces, framing=fr,
+    figure_reconstruction_rows(test[pick], {"closed form": R[pick]}, model.faces, framing=fr,
                                size=tile, row_labels=["worst", "median", "best"], title="test reconstructions",
                                path=figs / "reconstructions_closed_form.png")
     rep.heading("Test reconstructions")
@@ -121,16 +123,16 @@ def write_demo_report(cfg, prepared: Path, runs: dict[float, Path], single: Path
     test = load_aligned(prepared, "test")
     F = next(iter(models.values())).faces
     preset = next(iter(models.values())).net.config.get("preset_description", cfg.preset)
-    rep, meta, norm = _header(cfg, prepared, preset)
+    rep, norm = _header(cfg, prepared, preset)
 
     # ---- metrics
     results = {"timings": cfg.timings, "preset": preset, "dr_normalisation": norm, "models": {}}
     rows = []
-    listed = list(models.items()) + ([("closed", closed_model)] if closed_model is not None else []) + [("single", ref_model)]
-    for g, m in listed:
-        sm = split_metrics(m, prepared if g != "single" else Path(cfg.out) / "prepared_single")
-        label = {"single": f"single-band VAE ({cfg.single_reference}, Z=64)", "closed": CLOSED_FORM}.get(
-            g, f"spectral, gamma={g:g}" if not isinstance(g, str) else g)
+    listed = [(f"spectral, gamma={g:g}", m, prepared) for g, m in models.items()]
+    listed += [(CLOSED_FORM, closed_model, prepared)] if closed_model is not None else []
+    listed += [(f"single-band VAE ({cfg.single_reference}, Z=64)", ref_model, Path(cfg.out) / "prepared_single")]
+    for label, m, prep in listed:
+        sm = split_metrics(m, prep)
         results["models"][label] = sm
         rows.append(_rec_row(label, sm))
     rep.heading("Reconstruction (paper 7.1)")

@@ -185,6 +185,30 @@ def figure(results: str | Path, out: str | Path | None = None) -> Path:
     return out
 
 
+def oracle_table(folder: str | Path) -> str:
+    """The markdown table of ``scripts/detail_oracle.py``'s results (``oracle_*.json`` in
+    ``folder``): per set of test pairs, tau of the exact wrinkle-only and pore-only swaps and the
+    wrinkles' share of the true change's energy."""
+    from ..errors import SpectralMeshError
+    from ..io.files import read_json
+
+    files = sorted(Path(folder).glob("oracle_*.json"))
+    if not files:
+        raise SpectralMeshError(f"{folder}: no oracle_*.json (scripts/detail_oracle.py writes them)")
+    lines = ["| test pairs | τ, wrinkles only (exact) | τ, pores only (exact) | share of ‖T − A‖² that is wrinkles |",
+             "|---|---|---|---|"]
+    for f in files:
+        d = read_json(f)
+        try:
+            w, p = d["wrinkles"], d["pores"]
+            lines.append(f"| {d['data']} (`{d['prepared']}`, {int(d['pairs'])} pairs) | {w['tau_mean']:.3f} "
+                         f"(median {w['tau_median']:.3f}, sd {w['tau_sd']:.2f}) | {p['tau_mean']:.3f} | "
+                         f"{d['energy_wrinkles']:.3f} |")
+        except (KeyError, TypeError, ValueError) as e:
+            raise SpectralMeshError(f"{f}: not a detail-oracle result ({e})") from None
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m spectralmesh.workflows.learning_curve", description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -219,27 +243,3 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
-
-
-def oracle_table(folder: str | Path) -> str:
-    """The markdown table of ``scripts/detail_oracle.py``'s results (``oracle_*.json`` in
-    ``folder``): per set of test pairs, tau of the exact wrinkle-only and pore-only swaps and the
-    wrinkles' share of the true change's energy."""
-    from ..errors import SpectralMeshError
-    from ..io.files import read_json
-
-    files = sorted(Path(folder).glob("oracle_*.json"))
-    if not files:
-        raise SpectralMeshError(f"{folder}: no oracle_*.json (scripts/detail_oracle.py writes them)")
-    lines = ["| test pairs | τ, wrinkles only (exact) | τ, pores only (exact) | share of ‖T − A‖² that is wrinkles |",
-             "|---|---|---|---|"]
-    for f in files:
-        d = read_json(f)
-        try:
-            w, p = d["wrinkles"], d["pores"]
-            lines.append(f"| {d['data']} (`{d['prepared']}`, {int(d['pairs'])} pairs) | {w['tau_mean']:.3f} "
-                         f"(median {w['tau_median']:.3f}, sd {w['tau_sd']:.2f}) | {p['tau_mean']:.3f} | "
-                         f"{d['energy_wrinkles']:.3f} |")
-        except (KeyError, TypeError, ValueError) as e:
-            raise SpectralMeshError(f"{f}: not a detail-oracle result ({e})") from None
-    return "\n".join(lines) + "\n"
