@@ -8,7 +8,7 @@ import pytest
 
 from spectralmesh.errors import SpectralMeshError
 from spectralmesh.io.mesh_io import write_mesh
-from spectralmesh.workflows.learning_curve import subset_folder, table
+from spectralmesh.workflows.learning_curve import load, result_name, subset_folder, table
 
 
 @pytest.fixture()
@@ -47,3 +47,12 @@ def test_subset_size_checked(folder, tmp_path, n):
 def test_table_needs_results(tmp_path):
     with pytest.raises(SpectralMeshError, match="no learning-curve results"):
         table(tmp_path)
+
+
+def test_a_set_epoch_count_is_its_own_row_after_the_preset_schedule(tmp_path):
+    assert result_name("quick", None) == "quick"
+    assert result_name("quick", 10) == "quick_e10"
+    for n, cfg in [(1000, "quick_e10"), (255, "quick"), (1000, "pca512"), (255, "quick_e10"), (1000, "quick")]:
+        (tmp_path / f"n{n}_{cfg}.json").write_text(json.dumps({"n_train": n, "config": cfg}))
+    assert [(d["config"], d["n_train"]) for d in load(tmp_path)] == [
+        ("pca512", 1000), ("quick", 255), ("quick", 1000), ("quick_e10", 255), ("quick_e10", 1000)]

@@ -79,6 +79,12 @@ def training_record(run: str | Path) -> dict:
     return {"selection": doc.get("selection"), "val_l1_per_epoch": val}
 
 
+def result_name(config: str, epochs: int | None) -> str:
+    """The name a result goes by: the configuration, with ``_e<epochs>`` when its epoch count was
+    set (``--epochs``: a step budget that grows with n) instead of its preset's schedule."""
+    return config if epochs is None else f"{config}_e{epochs}"
+
+
 def run_point(data: str | Path, n_train: int, configs: list[str], work: str | Path, results: str | Path,
               epochs: int | None = None, device: str = "auto") -> list[dict]:
     """Prepare the ``n_train`` subset (cached in ``work``) and train and score each configuration
@@ -104,11 +110,14 @@ def run_point(data: str | Path, n_train: int, configs: list[str], work: str | Pa
                 say=lambda m: print(f"[learning curve] n={n_train} prepare: {m}", flush=True))
     t_prep = time.perf_counter() - t0
     docs = []
-    for name in configs:
-        what, preset, over = CONFIGS[name]
+    for config in configs:
+        what, preset, over = CONFIGS[config]
+        ep = epochs if preset != "pca" else None
+        name = result_name(config, ep)
+        if ep is not None:
+            what = f"{what}, {ep} epochs (steps grow with n)"
         run = work / f"n{n_train}" / "runs" / name
         t0 = time.perf_counter()
-        ep = epochs if preset != "pca" else None
         train(prep, run, preset=preset, seed=0, progress=False, overwrite=True, epochs=ep, device=device, **over)
         t_train = time.perf_counter() - t0
         cfg = MeshModel.load(run).net.config
@@ -131,7 +140,11 @@ def load(results: str | Path) -> list[dict]:
     results = Path(results)
     docs = [json.loads(p.read_text()) for p in sorted(results.glob("n*_*.json"))]
     order = {c: i for i, c in enumerate(CONFIGS)}
-    return sorted(docs, key=lambda d: (order.get(d["config"], len(order)), d["n_train"]))
+
+    def key(d):
+        base, _, ep = d["config"].partition("_e")
+        return order.get(base, len(order)), int(ep) if ep.isdigit() else 0, d["n_train"]
+    return sorted(docs, key=key)
 
 
 def table(results: str | Path) -> str:
