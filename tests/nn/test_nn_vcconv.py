@@ -9,7 +9,7 @@ import trimesh
 import nn_reference as ref
 from spectralmesh.nn.hierarchy import build_hierarchy
 from spectralmesh.nn.vcconv import (DownBlock, ResidualDown, ResidualUp, UpBlock, VCConv, VCConvTranspose,
-                                    gather_rows)
+                                    gather_rows, inference_cache)
 
 TOL = dict(rtol=1e-8, atol=1e-8)
 
@@ -138,6 +138,101 @@ def test_blocks_match_reference(small_hierarchy):
             return y + ref.residual_up(zb, lv, up.res.padded(up.res.rho), up.res.mix)
 
         _check(lambda z: up(z).transpose(0, 1), ref_up, list(up.parameters()), z)
+
+
+def test_weight_only_values_are_cached_at_inference_and_follow_every_weight_change(small_hierarchy):
+    """With the inference cache on, inference (eval + no_grad) reuses the masked pair coefficients
+    and residual weights, and the outputs equal those of a fresh computation bit for bit; an
+    (unfused) optimiser step, load_state_dict or an in-place edit of a weight makes the next
+    inference recompute. The cache is off unless switched on: a fused Adam step does not bump the
+    version counter the cache is keyed on, so a model that trains must never use it."""
+    lv = small_hierarchy.levels[1]
+    torch.manual_seed(0)
+    p = torch.nn.Parameter(torch.randn(3))
+    p.grad = torch.ones(3)
+    v = p._version
+    torch.optim.Adam([p], fused=True).step()
+    assert p._version == v  # why the cache is opt-in (if PyTorch starts bumping it, still safe)
+    for cls, shape in ((DownBlock, (lv.n_in, 2, 3)), (UpBlock, (lv.n_out, 2, 3))):
+        blk = _randomise(cls(lv, 3, 4, activation=True, n_basis=6)).double()
+        x = torch.randn(*shape, dtype=torch.float64)
+        blk.eval()
+        with torch.no_grad():
+            blk(x)
+        assert blk.conv._frozen is None and blk.res._frozen is None  # off by default
+        assert inference_cache(blk) == 2
+        with torch.no_grad():
+            first = blk(x)
+            assert blk.conv._frozen and blk.res._frozen  # filled by the first inference
+            cached = {k: v[0] for k, v in blk.conv._frozen.items()}
+            assert torch.equal(blk(x), first)
+            assert {k: v[0] for k, v in blk.conv._frozen.items()} == cached  # reused, not rebuilt
+        with torch.enable_grad():  # what records gradients computes afresh, cache or not
+            assert torch.equal(blk(x), first)
+        for change in ("step", "load", "edit"):
+            if change == "step":
+                opt = torch.optim.SGD(blk.parameters(), lr=0.1)
+                blk.train()
+                blk(x).square().sum().backward()
+                opt.step()
+                blk.eval()
+            elif change == "load":
+                state = {k: v + 0.01 for k, v in blk.state_dict().items()}
+                blk.load_state_dict(state)
+            else:
+                with torch.no_grad():
+                    blk.conv.coeff.mul_(1.5)
+                    blk.res.rho.add_(0.2)
+            with torch.no_grad():
+                got = blk(x)
+            with torch.enable_grad():
+                fresh = blk(x)
+            assert torch.equal(got, fresh.detach()), change
+            assert not torch.equal(got, first), change
+            first = got
+
+
+@pytest.mark.parametrize("batch", [1, 3, 5])
+def test_last_block_folds_at_inference_to_the_same_output(small_hierarchy, batch):
+    """At inference on <= FOLD_MAX_BATCH meshes the last (linear) UpBlock runs as one folded kernel
+    per pair; it equals the two-product path that training runs (float64: to 1e-12), and follows a
+    weight change; a block with an ELU, or a larger batch, never folds."""
+    from spectralmesh.nn import vcconv
+
+    lv = small_hierarchy.levels[1]
+    torch.manual_seed(0)
+    blk = _randomise(UpBlock(lv, 5, 3, activation=False, n_basis=6)).double().eval()
+    z = torch.randn(lv.n_out, batch, 5, dtype=torch.float64)
+    with torch.no_grad():  # the cache off (a model in training): never folded
+        orig_calls = UpBlock._folded
+        UpBlock._folded = lambda self, x: pytest.fail("folded without the inference cache")
+        try:
+            blk(z)
+        finally:
+            UpBlock._folded = orig_calls
+    inference_cache(blk)
+    calls = []
+    orig = UpBlock._folded
+    try:
+        UpBlock._folded = lambda self, x: calls.append(1) or orig(self, x)
+        for step in range(2):
+            with torch.enable_grad():
+                ref = blk(z).detach()
+            with torch.no_grad():
+                got = blk(z)
+            torch.testing.assert_close(got, ref, rtol=1e-12, atol=1e-12)
+            with torch.no_grad():
+                blk.conv.basis.mul_(-0.5)
+                blk.res.rho.add_(0.3)
+        assert len(calls) == (2 if batch <= vcconv.FOLD_MAX_BATCH else 0)
+        calls.clear()
+        act = _randomise(UpBlock(lv, 5, 3, activation=True, n_basis=6)).double().eval()
+        inference_cache(act)
+        with torch.no_grad():
+            act(z)
+        assert not calls
+    finally:
+        UpBlock._folded = orig
 
 
 def test_gather_rows_backward_is_index_add():

@@ -143,11 +143,13 @@ class MeshModel:
 
     @classmethod
     def load(cls, path: str | Path, device: str = "cpu") -> "MeshModel":
+        from ..nn.vcconv import inference_cache
         from ..train import load_model
 
         path = Path(path)
         net = load_model(path, device=device)
         net.module.skip_idle()  # a model that kept its closed-form start runs its linear paths alone (exact)
+        inference_cache(net.module)  # weight-only values once per weight state (never while training)
         pipe = FeaturePipeline.load(net.prepared_dir)
         _check_bands_match(path, net, pipe)
         stats = check_folder_agrees(path, net, pipe)

@@ -47,6 +47,9 @@ def add_arguments(p) -> None:
     p.add_argument("--moves", type=int, default=100, help="slider moves per measurement")
     p.add_argument("--repeats", type=int, default=30, help="timed runs of the assembly (median)")
     p.add_argument("--thread-counts", default="1,2", help="torch/BLAS thread counts to measure")
+    p.add_argument("--run-idle", action="store_true",
+                   help="run the graph paths even where the weights leave them idle (a model that kept its "
+                        "closed-form start): what the decode of a model with trained graph decoders costs")
 
 
 def _stats(xs: list[float]) -> dict[str, float]:
@@ -174,6 +177,15 @@ def make_model(root: Path, quick: bool) -> Path:
     return root / "model"
 
 
+def run_idle_paths(model, on: bool):
+    """``model`` (a loaded MeshModel) with every graph path run when ``on`` (``--run-idle``):
+    ``MeshModel.load`` skips the paths the weights leave idle (exact), which a model with trained
+    graph decoders cannot; this times what such a model costs."""
+    if on:
+        model.net.module.skip_idle(False)
+    return model
+
+
 def run(args) -> list[dict]:
     import tempfile
 
@@ -199,12 +211,13 @@ def _run(args, model_dir) -> list[dict]:
     from ..workflows.studio_state import StudioState
 
     recs: list[dict] = []
-    model = MeshModel.load(model_dir)
+    model = run_idle_paths(MeshModel.load(model_dir), getattr(args, "run_idle", False))
     pipe = model.pipeline
     n = model.n_vertices
     k = int(pipe.cuts[-1]) if pipe.cuts else None
     counts = [int(x) for x in str(args.thread_counts).split(",") if x.strip()]
-    base = {"model": str(model_dir), "gamma": model.gamma}
+    base = {"model": str(model_dir), "gamma": model.gamma,
+            "graph_paths": "all run" if getattr(args, "run_idle", False) else "idle ones skipped"}
 
     for threads in counts:
         torch.set_num_threads(threads)

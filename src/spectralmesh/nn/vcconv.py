@@ -42,6 +42,10 @@ N_BASIS = 35
 MAX_BUCKETS = 4
 BUCKET_MIN_SAVING = 1000
 BUCKET_OVERHEAD = 0.03
+#: inference on at most this many meshes folds a last (linear) UpBlock into one kernel per pair
+#: (UpBlock.folded_kernels): fewer, larger products for a studio decode; larger batches keep the
+#: two-product order, which is cheaper per mesh
+FOLD_MAX_BATCH = 4
 
 
 class _GatherRows(torch.autograd.Function):
@@ -74,6 +78,18 @@ def compute_dtype(x: torch.Tensor) -> torch.dtype:
     if torch.is_autocast_enabled(x.device.type):
         return torch.get_autocast_dtype(x.device.type)
     return x.dtype
+
+
+def inference_cache(module: nn.Module, on: bool = True) -> int:
+    """Switch the weight-only inference cache of every vcConv layer under ``module`` on or off
+    (:meth:`_PairLayer.frozen`; on also lets a last UpBlock run folded). Only for a model that will
+    not be trained in this process (``MeshModel.load``). Returns the number of layers switched."""
+    n = 0
+    for m in module.modules():
+        if isinstance(m, _PairLayer):
+            m._frozen = {} if on else None
+            n += 1
+    return n
 
 
 def gather_rows(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
@@ -161,6 +177,7 @@ class _PairLayer(nn.Module):
         #: does): bucket inputs are slices and outputs concatenate in place, no permutation
         self.in_order = bool((order == np.arange(len(order))).all())
         self._row_starts = np.r_[0, np.cumsum([r for _, r, _ in self.buckets])[:-1]].tolist()
+        self._frozen: dict[str, tuple] | None = None  # see frozen(): weight-only values at inference
 
     def bucket_rows(self, x: torch.Tensor, b: int) -> torch.Tensor:
         """Rows of ``x`` (R, ...) that bucket ``b`` holds (a slice when the buckets are in order)."""
@@ -207,6 +224,24 @@ class _PairLayer(nn.Module):
             parts.append(F.pad(v, pad))
         return torch.cat(parts)[self.inv_order]
 
+    def frozen(self, name: str, params, make):
+        """``make()``, a function of the weights ``params`` (a tensor or a sequence) alone. With the
+        inference cache on (:func:`inference_cache`: models loaded for inference) and nothing
+        recording gradients (eval mode, ``no_grad`` / ``inference_mode``) it is computed once per
+        state of the weights, else every call. The cache is keyed on each tensor's storage and
+        version counter, which ``load_state_dict`` and in-place edits bump. A *fused* optimiser
+        step does not bump it (PyTorch's fused Adam writes in place without a version bump), so
+        a model that trains never has the cache on: its validation would read stale weights."""
+        if self._frozen is None or self.training or torch.is_grad_enabled():
+            return make()
+        params = (params,) if isinstance(params, torch.Tensor) else tuple(params)
+        key = tuple((p.data_ptr(), p._version, p.dtype, p.device) for p in params)
+        hit = self._frozen.get(name)
+        if hit is None or hit[0] != key:
+            hit = (key, make())
+            self._frozen[name] = hit
+        return hit[1]
+
     def _init_coeff(self, n_basis: int) -> torch.Tensor:
         std = math.sqrt(self.n_out / self.n_pairs)  # 1 / sqrt(pairs per output vertex)
         return torch.randn(self.n_slots, n_basis) * std * self.slot_mask()[:, None]
@@ -244,6 +279,12 @@ class _Conv(_PairLayer):
         if zero:
             self.basis.zero_()
 
+    def pair_coeff(self, b: int) -> torch.Tensor:
+        """Bucket ``b``'s pair coefficients ``A`` (R_b, K_b, M), 0 at padded slots (cached at inference)."""
+        def make():
+            return [self.slots(self.coeff, i) * getattr(self, f"mask{i}")[..., None] for i in range(len(self.buckets))]
+        return self.frozen("coeff", self.coeff, make)[b]
+
     def extra_repr(self) -> str:
         return (f"{self.c_in}, {self.c_out}, n_basis={self.n_basis}, {self._pairs_repr()}, "
                 f"zero_init={self.zero_init}")
@@ -270,8 +311,7 @@ class VCConv(_Conv):
         """Gathered neighbours (R_b, K_b, B*Cin) -> (R_b, B, Cout) (no bias)."""
         r = xg.shape[0]
         B = xg.shape[2] // self.c_in
-        mask = getattr(self, f"mask{b}")
-        A = self.slots(self.coeff, b) * mask[..., None]  # (R_b, K_b, M)
+        A = self.pair_coeff(b)  # (R_b, K_b, M)
         t = torch.bmm(xg.transpose(1, 2), A)  # (R_b, B*Cin, M)
         W = self.basis.permute(1, 0, 2).reshape(self.c_in * self.n_basis, self.c_out)
         return (t.reshape(r * B, self.c_in * self.n_basis) @ W).view(r, B, self.c_out)
@@ -304,10 +344,10 @@ class VCConvTranspose(_Conv):
         W = self.basis.permute(1, 0, 2).reshape(Ci, M * Co)
         y = None
         for b in range(len(self.buckets)):
-            _, idx, mask, _, r, k = self.bucket(b)
+            _, idx, _, _, r, k = self.bucket(b)
             xb = self.bucket_rows(x, b)
             T = (xb.reshape(r * B, Ci) @ W).view(r, B, M, Co).transpose(1, 2).reshape(r, M, B * Co)
-            A = self.slots(self.coeff, b) * mask[..., None]  # (R_b, K_b, M)
+            A = self.pair_coeff(b)  # (R_b, K_b, M)
             u = torch.bmm(A, T)  # (R_b, K_b, B*Co): contribution of coarse c to its k-th fine vertex
             if y is None:
                 y = u.new_zeros(self.n_out, B * Co)
@@ -363,8 +403,10 @@ class ResidualDown(_Residual):
         super().__init__(idx, mask, n_in, np.asarray(idx).shape[0], c_in, c_out, zero_init)
 
     def bucket_weights(self, b: int) -> torch.Tensor:
-        w = self._abs_rho(b)
-        return w / w.sum(1, keepdim=True).clamp_min(1e-12)
+        def make():
+            ws = [self._abs_rho(i) for i in range(len(self.buckets))]
+            return [w / w.sum(1, keepdim=True).clamp_min(1e-12) for w in ws]
+        return self.frozen("weights", self.rho, make)[b]
 
     def weights(self) -> torch.Tensor:
         """Per-slot weights (n_slots,) (each row sums to 1)."""
@@ -399,7 +441,10 @@ class ResidualUp(_Residual):
         super().__init__(idx, mask, np.asarray(idx).shape[0], n_out, c_in, c_out, zero_init)
 
     def weights(self) -> torch.Tensor:
-        """Per-slot weights (n_slots,) (those reaching each fine vertex sum to 1)."""
+        """Per-slot weights (n_slots,) (those reaching each fine vertex sum to 1; cached at inference)."""
+        return self.frozen("weights", self.rho, self._weights)
+
+    def _weights(self) -> torch.Tensor:
         ws = [self._abs_rho(b) for b in range(len(self.buckets))]
         s = ws[0].new_zeros(self.n_out, 1)
         for b, w in enumerate(ws):
@@ -498,10 +543,44 @@ class UpBlock(nn.Module):
                 and not bool(self.conv.basis.any()) and not bool(self.res.mix.any()))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if (not self.activation and self.res.mix is not None and x.shape[1] <= FOLD_MAX_BATCH
+                and self.conv._frozen is not None and not self.training and not torch.is_grad_enabled() and not torch.is_autocast_enabled(x.device.type)):
+            return self._folded(x)
         y = self.conv(x)
         if self.activation:
             y = F.elu(y)
         return y + self.res(x)
+
+    def folded_kernels(self) -> list[torch.Tensor]:
+        """Per bucket the pair kernels of the whole block, ``K_p = sum_m A_pm W_m + w_p mix``
+        (R_b, Cin, K_b Cout): without an ELU the block is linear, so the convolution and the
+        residual fold into one kernel per (coarse, fine) pair (cached at inference, see
+        :meth:`_PairLayer.frozen`)."""
+        conv, res = self.conv, self.res
+        M, Ci, Co = conv.n_basis, conv.c_in, conv.c_out
+
+        def make():
+            w_all, out = res.weights(), []
+            for b in range(len(conv.buckets)):
+                r, k = conv.buckets[b][1], conv.buckets[b][2]
+                K = (conv.pair_coeff(b).reshape(r * k, M) @ conv.basis.reshape(M, Ci * Co)).view(r, k, Ci, Co)
+                K = K + res.slots(w_all, b).view(r, k, 1, 1) * res.mix.view(1, 1, Ci, Co)
+                out.append(K.permute(0, 2, 1, 3).reshape(r, Ci, k * Co).contiguous())
+            return out
+        return conv.frozen("folded", (conv.coeff, conv.basis, res.rho, res.mix), make)
+
+    def _folded(self, x: torch.Tensor) -> torch.Tensor:
+        """The last block at inference on a few meshes (a studio slider move decodes one): one
+        product per coarse vertex with its folded kernels and one scatter, instead of the
+        convolution's basis product, pair contraction and scatter plus the residual's (the same
+        sums in another order: equal to ~1e-7 relative)."""
+        conv, B, Co = self.conv, x.shape[1], self.conv.c_out
+        y = x.new_zeros(conv.n_out, B * Co)
+        for b, K in enumerate(self.folded_kernels()):
+            _, idx, _, _, r, k = conv.bucket(b)
+            u = torch.bmm(conv.bucket_rows(x, b), K)  # (R_b, B, K_b Cout)
+            y = y.index_add_(0, idx, u.view(r, B, k, Co).transpose(1, 2).reshape(r * k, B * Co))
+        return y.view(conv.n_out, B, Co) + conv.bias.to(y.dtype)
 
     def flops(self) -> int:
         return self.conv.flops() + self.res.flops()

@@ -30,6 +30,13 @@ SOURCE is a folder relative to the repository root (``docs/evaluation/ict150``),
 ``learning-curve``
     the learning curve of issue 27 (:func:`spectralmesh.workflows.learning_curve.table`): every
     ``SOURCE/n<N>_<config>.json``, one row per configuration and training-set size.
+``learning-curve-epochs``
+    the networks' validation L1 per epoch against their start, from the same files
+    (:func:`~spectralmesh.workflows.learning_curve.epochs_table`); ``configs=a,b`` keeps those.
+``detail-oracle``, ``band-hybrid``
+    the probes of issue 27 (:func:`spectralmesh.workflows.learning_curve.oracle_table`,
+    :func:`~spectralmesh.workflows.learning_curve.hybrid_table`): ``SOURCE/oracle_*.json``;
+    ``SOURCE/hybrid_n<N>_*.json`` beside the closed form ``SOURCE/../n<N>_pca.json``.
 ``choose-k``
     the k criteria measured by :func:`spectralmesh.workflows.choose_k.measure`, from every
     ``SOURCE/results*.json`` (:func:`~spectralmesh.workflows.choose_k.doc_table`), ``part=criteria``
@@ -277,7 +284,8 @@ def render(root: str | Path, source: str, kind: str, options: str = "") -> str:
     opts = _options(options)
     allowed = {"metrics": {"rows", "cols", "label", "first", "best"}, "ablation": {"names"},
                "ablation-bands": {"names"}, "choose-k": {"part"}, "bands": {"part", "presets"},
-               "learning-curve": set(), "demo-timings": set(), "detail-oracle": set()}
+               "learning-curve": set(), "demo-timings": set(), "detail-oracle": set(),
+               "band-hybrid": set(), "learning-curve-epochs": {"configs"}}
     if kind not in allowed:
         raise SpectralMeshError(f"unknown table kind {kind!r} (choose from {', '.join(allowed)})")
     bad = set(opts) - allowed[kind]
@@ -312,6 +320,16 @@ def render(root: str | Path, source: str, kind: str, options: str = "") -> str:
 
         text = oracle_table(root / source)
         files = [f"`{source.rstrip('/')}/oracle_*.json`"]
+    elif kind == "learning-curve-epochs":
+        from .learning_curve import epochs_table
+
+        text = epochs_table(root / source, None if "configs" not in opts else str(opts["configs"]).split(","))
+        files = [f"`{source.rstrip('/')}/n*_*.json`"]
+    elif kind == "band-hybrid":
+        from .learning_curve import hybrid_table
+
+        text = hybrid_table(root / source)
+        files = [f"`{source.rstrip('/')}/hybrid_n*_*.json`", "the closed form's `n<N>_pca.json` one folder up"]
     elif kind == "demo-timings":
         from .demo import timings_table
 

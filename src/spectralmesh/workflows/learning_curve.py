@@ -222,6 +222,60 @@ def oracle_table(folder: str | Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def epochs_table(results: str | Path, configs: list[str] | None = None) -> str:
+    """Per trained network (``configs``, default every one with epochs): validation L1 of each band
+    after every epoch against its start (``val_l1_per_epoch`` / ``selection.start``): the first and
+    last epoch of the high band, the low band's best and last epoch."""
+    docs = [d for d in load(results) if d.get("val_l1_per_epoch") and (configs is None or d["config"] in configs)]
+    if not docs:
+        raise SpectralMeshError(f"{results}: no trained network among the learning-curve results")
+    lines = ["| model | n_train | steps | high band, epoch 1 → last | low band, best epoch | low band, last epoch |",
+             "|---|---|---|---|---|---|"]
+    for d in docs:
+        try:
+            st, val = d["selection"]["start"], d["val_l1_per_epoch"]
+            rel = {b: [100 * (e[b] / st[b] - 1) for e in val] for b in ("high", "low")}
+        except (KeyError, TypeError, ZeroDivisionError) as e:
+            raise SpectralMeshError(f"{results}: n={d.get('n_train')} {d.get('config')}: no per-epoch validation ({e})") from None
+        best = min(range(len(val)), key=lambda i: rel["low"][i])
+        lines.append(f"| `{d['config']}` | {d['n_train']:,} | {d['steps']:,} | {rel['high'][0]:+.1f} % → "
+                     f"{rel['high'][-1]:+.1f} % | {rel['low'][best]:+.2f} % (epoch {best + 1}) | {rel['low'][-1]:+.2f} % |")
+    return "\n".join(lines) + "\n"
+
+
+def hybrid_table(folder: str | Path) -> str:
+    """The markdown table of ``scripts/band_hybrid.py``'s results (``hybrid_n<N>_*.json`` in
+    ``folder``): each hybrid beside the closed form of the same n (``<folder>/../n<N>_pca.json``),
+    test L1 / DAME* / |Δθ|, τ, both leaks and the validation L1 per band."""
+    from ..io.files import read_json
+
+    files = sorted(Path(folder).glob("hybrid_n*_*.json"))
+    if not files:
+        raise SpectralMeshError(f"{folder}: no hybrid_n<N>_*.json (scripts/band_hybrid.py writes them)")
+    head = ["model", "n_train", "test L1 x1e-3", "test DAME* x1e-2", "test \\|Δθ\\| x1e-2", "τ", "leak high→low",
+            "leak low→high", "val L1 low x1e-3", "val L1 high x1e-3"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for f in files:
+        try:
+            d = read_json(f)
+            n = int(d["n_train"])
+            ref_file = Path(folder).parent / f"n{n}_pca.json"
+            if not ref_file.is_file():
+                raise SpectralMeshError(f"{f}: its closed form {ref_file} is missing")
+            ref = read_json(ref_file)
+            label = (f"hybrid: {', '.join(d['trained_bands'])} trained (epoch {d['from_epoch']}), "
+                     "the rest at the start")
+            for name, r in (("`pca` (closed form)", ref), (label, d)):
+                t, sw, v = r["test"], r["swap"], r["band_l1"]["val"]
+                lines.append("| " + " | ".join([
+                    name, str(n), f"{t['l1_x1e3']:.4f}", f"{t['dame_x1e2']:.4f}", f"{t['dihedral_x1e2']:.4f}",
+                    f"{sw['detail_transferred']:.4f}", f"{sw['leak_high_to_low']:.4f}", f"{sw['leak_low_to_high']:.3f}",
+                    f"{v['low']['model'] * 1e3:.5f}", f"{v['high']['model'] * 1e3:.5f}"]) + " |")
+        except (KeyError, TypeError, ValueError) as e:
+            raise SpectralMeshError(f"{f}: not a band-hybrid result ({e})") from None
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m spectralmesh.workflows.learning_curve", description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)

@@ -1,0 +1,28 @@
+"""bench studio --run-idle (issue 28, item 3): the decode of a model whose graph decoders are idle
+is timed with those decoders run, and running them changes no output."""
+import numpy as np
+import torch
+
+from spectralmesh.apps.model import MeshModel
+from spectralmesh.bench.studio import run_idle_paths
+
+
+def test_run_idle_runs_the_skipped_decoders_and_decodes_the_same(tiny_models):
+    model = MeshModel.load(tiny_models["runs"][1.0])  # its own copy: the weights are edited below
+    net = model.net.module
+    with torch.no_grad():  # the closed-form start's decoders: last block's basis and mix at 0
+        for dec in net.decoders.values():
+            dec.blocks[-1].conv.basis.zero_()
+            if dec.blocks[-1].res.mix is not None:
+                dec.blocks[-1].res.mix.zero_()
+    skipped = net.skip_idle()
+    assert sorted(skipped["decoders"]) == sorted(net.band_names) and net._idle_decoders
+    codes = {b: np.random.default_rng(0).standard_normal((2, *v.shape[1:])) for b, v in
+             model.encode(np.asarray(model.pipeline.mean)[None]).items()}
+    idle = model.decode_features(codes)
+    assert run_idle_paths(model, False) is model and net._idle_decoders  # off: nothing changes
+    run_idle_paths(model, True)
+    assert not net._idle_decoders and not net._idle_encoders
+    ran = model.decode_features(codes)
+    for b in idle:
+        np.testing.assert_allclose(ran[b], idle[b], rtol=0, atol=1e-6)
