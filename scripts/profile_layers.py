@@ -14,23 +14,17 @@ block random non-zero weights (a trained model's cost; the start's last decoder 
 
 The figures in BENCHMARKS.md ("Where a step and a slider move go, per layer") came from this script.
 """
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import torch
 
+from spectralmesh.bench.common import time_it
+
 
 def median_ms(fn, n=7):
-    fn()
-    ts = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts) * 1e3
+    return time_it(fn, repeats=n)[0] * 1e3
 
 
 def build(prep):

@@ -38,6 +38,8 @@ CONFIGS: dict[str, tuple[str, str, dict]] = {
     "quick": ("the default network (preset quick, 32 + 32, model selection)", "quick", {}),
 }
 K = 500
+#: the score columns every learning-curve table shares (test split, then the band swaps)
+SCORE_COLUMNS = ["test L1 x1e-3", "test DAME* x1e-2", "test \\|Δθ\\| x1e-2", "τ", "leak high→low", "leak low→high"]
 
 
 def subset_folder(data: str | Path, n_train: int, out: str | Path) -> Path:
@@ -152,8 +154,7 @@ def table(results: str | Path) -> str:
     docs = load(results)
     if not docs:
         raise SpectralMeshError(f"{results}: no learning-curve results (n<N>_<config>.json)")
-    head = ["model", "n_train", "test L1 x1e-3", "test DAME* x1e-2", "test \\|Δθ\\| x1e-2", "τ", "leak high→low",
-            "leak low→high", "kept epoch", "train s"]
+    head = ["model", "n_train", *SCORE_COLUMNS, "kept epoch", "train s"]
     rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for d in docs:
         t, s = d["test"], d["swap"]
@@ -252,8 +253,7 @@ def hybrid_table(folder: str | Path) -> str:
     files = sorted(Path(folder).glob("hybrid_n*_*.json"))
     if not files:
         raise SpectralMeshError(f"{folder}: no hybrid_n<N>_*.json (scripts/band_hybrid.py writes them)")
-    head = ["model", "n_train", "test L1 x1e-3", "test DAME* x1e-2", "test \\|Δθ\\| x1e-2", "τ", "leak high→low",
-            "leak low→high", "val L1 low x1e-3", "val L1 high x1e-3"]
+    head = ["model", "n_train", *SCORE_COLUMNS, "val L1 low x1e-3", "val L1 high x1e-3"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for f in files:
         try:
