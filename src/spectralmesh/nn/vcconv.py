@@ -543,13 +543,18 @@ class UpBlock(nn.Module):
                 and not bool(self.conv.basis.any()) and not bool(self.res.mix.any()))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if (not self.activation and self.res.mix is not None and x.shape[1] <= FOLD_MAX_BATCH
-                and self.conv._frozen is not None and not self.training and not torch.is_grad_enabled() and not torch.is_autocast_enabled(x.device.type)):
+        if self._can_fold(x):
             return self._folded(x)
         y = self.conv(x)
         if self.activation:
             y = F.elu(y)
         return y + self.res(x)
+
+    def _can_fold(self, x: torch.Tensor) -> bool:
+        """A last block (no ELU, with a channel mix) at inference, cache on, on a few meshes, no autocast."""
+        return (not self.activation and self.res.mix is not None and x.shape[1] <= FOLD_MAX_BATCH
+                and self.conv._frozen is not None and not self.training and not torch.is_grad_enabled()
+                and not torch.is_autocast_enabled(x.device.type))
 
     def folded_kernels(self) -> list[torch.Tensor]:
         """Per bucket the pair kernels of the whole block, ``K_p = sum_m A_pm W_m + w_p mix``
