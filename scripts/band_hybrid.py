@@ -21,13 +21,12 @@ import sys
 from pathlib import Path
 
 import torch
-from safetensors.torch import load_file
 
 from spectralmesh.eval.scores import score_model
 from spectralmesh.io.files import write_json
 from spectralmesh.prepared import split_names
 from spectralmesh.train.artefact import read_config, write_config
-from spectralmesh.train.checkpoint import atomic_save_tensors
+from spectralmesh.train.checkpoint import atomic_save_tensors, load_tensors
 from spectralmesh.train.distributed import machine_line
 
 p = argparse.ArgumentParser()
@@ -44,8 +43,8 @@ cfg = read_config(run)
 if cfg.get("training", {}).get("selected_epoch") != 0:
     sys.exit(f"{run}: selected epoch {cfg.get('training', {}).get('selected_epoch')}, not its start")
 ck = json.loads((run / "checkpoint.json").read_text())
-last = {k[len("model/"):]: v for k, v in load_file(str(run / ck["tensors"])).items() if k.startswith("model/")}
-start = load_file(str(run / "weights.safetensors"))
+last = {k[len("model/"):]: v for k, v in load_tensors(run / ck["tensors"]).items() if k.startswith("model/")}
+start = load_tensors(run / "weights.safetensors")
 bands = sorted({k.split(".")[1] for k in start})
 bad = [b for b in trained if b not in bands]
 if bad:

@@ -211,13 +211,14 @@ def _run(args, model_dir) -> list[dict]:
     from ..workflows.studio_state import StudioState
 
     recs: list[dict] = []
-    model = run_idle_paths(MeshModel.load(model_dir), getattr(args, "run_idle", False))
+    run_idle = bool(getattr(args, "run_idle", False))
+    model = run_idle_paths(MeshModel.load(model_dir), run_idle)
     pipe = model.pipeline
     n = model.n_vertices
     k = int(pipe.cuts[-1]) if pipe.cuts else None
     counts = [int(x) for x in str(args.thread_counts).split(",") if x.strip()]
     base = {"model": str(model_dir), "gamma": model.gamma,
-            "graph_paths": "all run" if getattr(args, "run_idle", False) else "idle ones skipped"}
+            "graph_paths": "all run" if run_idle else "idle ones skipped"}
 
     for threads in counts:
         torch.set_num_threads(threads)

@@ -281,9 +281,7 @@ class _Conv(_PairLayer):
 
     def pair_coeff(self, b: int) -> torch.Tensor:
         """Bucket ``b``'s pair coefficients ``A`` (R_b, K_b, M), 0 at padded slots (cached at inference)."""
-        def make():
-            return [self.slots(self.coeff, i) * getattr(self, f"mask{i}")[..., None] for i in range(len(self.buckets))]
-        return self.frozen("coeff", self.coeff, make)[b]
+        return self.frozen(f"coeff{b}", self.coeff, lambda: self.slots(self.coeff, b) * getattr(self, f"mask{b}")[..., None])
 
     def extra_repr(self) -> str:
         return (f"{self.c_in}, {self.c_out}, n_basis={self.n_basis}, {self._pairs_repr()}, "
@@ -404,9 +402,9 @@ class ResidualDown(_Residual):
 
     def bucket_weights(self, b: int) -> torch.Tensor:
         def make():
-            ws = [self._abs_rho(i) for i in range(len(self.buckets))]
-            return [w / w.sum(1, keepdim=True).clamp_min(1e-12) for w in ws]
-        return self.frozen("weights", self.rho, make)[b]
+            w = self._abs_rho(b)
+            return w / w.sum(1, keepdim=True).clamp_min(1e-12)
+        return self.frozen(f"weights{b}", self.rho, make)
 
     def weights(self) -> torch.Tensor:
         """Per-slot weights (n_slots,) (each row sums to 1)."""
