@@ -26,3 +26,29 @@ def test_run_idle_runs_the_skipped_decoders_and_decodes_the_same(tiny_models):
     ran = model.decode_features(codes)
     for b in idle:
         np.testing.assert_allclose(ran[b], idle[b], rtol=0, atol=1e-6)
+
+
+def test_moves_from_a_client_process_and_a_client_thread(model_g0, tmp_path):
+    """bench studio's ``move``: the page client in its own process (as a browser) or in a thread;
+    each move yields one latency and the server's breakdown of that move's render."""
+    import pytest
+
+    pytest.importorskip("viser")
+    from spectralmesh.bench.studio import _moves
+    from spectralmesh.workflows.studio import Studio
+    from spectralmesh.workflows.studio_state import StudioState
+
+    st = StudioState(model_g0, out=tmp_path / "exports")
+    studio = Studio(st, port=0)
+    try:
+        assert studio.wait_rendered(0, timeout=60)
+        for client in ("process", "thread"):
+            frames = studio.frames
+            lat, parts = _moves(studio, 4, client)
+            lat2, _ = _moves(studio, 4, client)  # again from where the last moves left the slider
+            assert len(lat2) == 4
+            assert len(lat) == 4 and len(parts) == 4 and all(x > 0 for x in lat)
+            assert studio.frames - frames == 2 * (4 + 3)  # one render per move, warm-up included
+            assert all(p["network_ms"] > 0 and p["total_ms"] >= p["network_ms"] for p in parts)
+    finally:
+        studio.stop()

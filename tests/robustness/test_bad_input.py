@@ -606,6 +606,12 @@ def bench_studio_without_a_model(w):
                 says=(str(w.root / "nomodel"), "no such model directory", "--make-model"))
 
 
+@case
+def bench_studio_unknown_client(w):
+    return Case(["bench", "studio", "--client", "browser", "--model", str(w.root / "nomodel"),
+                 "--json", str(w.root / "b.json")], says=("--client", "browser", "process"))
+
+
 # ----------------------------------------------------------------------------- every named case
 
 @pytest.mark.parametrize("name", sorted(n for n in CASES if MODULE_OF[n] == __name__))

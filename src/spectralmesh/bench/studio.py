@@ -7,7 +7,10 @@ On a trained model (default ``runs/studio_model``: the 11,248-vertex ICT head, k
   slider message to receiving the mesh's new vertices (median, p95), and the server's
   breakdown of each move: network decode (``MeshModel.decode_features``), inverse
   representation (the DR inverse of the high band, section 4.5), eq. 9 assembly, and transfer
-  (queueing and flushing the vertices). The browser's own drawing is not included.
+  (queueing and flushing the vertices). The browser's own drawing is not included. The client
+  runs in a process of its own, as a browser does (``--client process``, the default);
+  ``--client thread`` runs it in this process, where its decoding of every message the server
+  sends shares the interpreter lock with the studio's decode.
 - ``decode``: the same chain called directly (no server), for comparison.
 - ``assembly``: eq. 9 for one mesh with the numpy path the pipeline used before and with the
   single-mesh path of :mod:`spectralmesh.spectral.bands` (float64 as the pipeline calls it,
@@ -36,6 +39,9 @@ ALL = {"make_model": True}
 INPUTS = ("model",)
 #: the model --make-model trains: (ICT heads, k, preset, epochs), normally and with --quick
 MADE_MODEL = {False: (30, 500, "quick", 3), True: (8, 30, "tiny", 1)}
+#: where the page client of the ``move`` measurement runs
+CLIENTS = ("process", "thread")
+MESH_NODE = "/studio/mesh"
 
 
 def add_arguments(p) -> None:
@@ -47,6 +53,9 @@ def add_arguments(p) -> None:
     p.add_argument("--moves", type=int, default=100, help="slider moves per measurement")
     p.add_argument("--repeats", type=int, default=30, help="timed runs of the assembly (median)")
     p.add_argument("--thread-counts", default="1,2", help="torch/BLAS thread counts to measure")
+    p.add_argument("--client", choices=CLIENTS, default="process",
+                   help="where the page client runs: a process of its own, as a browser (default), or a thread "
+                        "of the benchmark's process, sharing the interpreter lock with the studio")
     p.add_argument("--run-idle", action="store_true",
                    help="run the graph paths even where the weights leave them idle (a model that kept its "
                         "closed-form start): what the decode of a model with trained graph decoders costs")
@@ -124,36 +133,124 @@ class PageClient:
             pass
 
 
-def _moves(studio, n: int) -> tuple[list[float], list[dict]]:
+def _wait_registered(studio, page_ready, end: float) -> None:
+    """Wait until the page client got its first frames (``page_ready()``) and the studio counts it."""
+    while not studio.state.mesh_ids() or not page_ready():
+        if time.monotonic() > end:
+            raise RuntimeError("the studio page client got no frames")
+        time.sleep(0.05)
+    while not studio.server.get_clients():
+        if time.monotonic() > end:
+            raise RuntimeError("the studio did not register the page client")
+        time.sleep(0.05)
+
+
+def _slider_value(i: int) -> float:
+    return round(((i % 21) - 10) * 0.1 + 0.05, 2)
+
+
+def page_moves(page: PageClient, slider: str, n: int, after_each=None, current: float | None = None) -> list[float]:
+    """``n`` slider moves, one at a time: ms from sending each to the page receiving new vertices.
+    Consecutive values differ, and the first differs from the slider's ``current`` value (a value
+    the slider already has changes nothing, so the page would get no vertices)."""
+    lat = []
+    shift = 1 if current is not None and _slider_value(0) == round(float(current), 2) else 0
+    for i in range(n):
+        page.got.clear()
+        t0 = time.perf_counter()
+        page.send({"type": "GuiUpdateMessage", "uuid": slider, "updates": {"value": _slider_value(i + shift)}})
+        if not page.got.wait(30):
+            raise RuntimeError("no vertices reached the page client within 30 s")
+        lat.append((time.perf_counter() - t0) * 1e3)
+        if after_each is not None:
+            after_each()
+    return lat
+
+
+WARMUP_MOVES = 3
+
+
+def _moves(studio, n: int, client: str = "process") -> tuple[list[float], list[dict]]:
     st = studio.state
-    slider = studio.sliders[st.low_band][0]._impl.uuid
-    page = PageClient(studio.port, "/studio/mesh")
+    handle = studio.sliders[st.low_band][0]
+    slider, current = handle._impl.uuid, float(handle.value)
+    end = time.monotonic() + 60
+    if client == "process":
+        return _moves_other_process(studio, slider, n, end, current)
+    page = PageClient(studio.port, MESH_NODE)
     try:
-        end = time.monotonic() + 30
-        while not st.mesh_ids() or page.frames == 0:
-            if time.monotonic() > end:
-                raise RuntimeError("the studio page client got no frames")
-            time.sleep(0.05)
-        while not studio.server.get_clients():
-            if time.monotonic() > end:
-                raise RuntimeError("the studio did not register the page client")
-            time.sleep(0.05)
-        lat, parts = [], []
-        for i in range(n + 3):  # 3 warm-up moves
-            v = round(((i % 21) - 10) * 0.1 + 0.05, 2)
-            page.got.clear()
-            serial = st.last.serial if st.last is not None else 0
-            t0 = time.perf_counter()
-            page.send({"type": "GuiUpdateMessage", "uuid": slider, "updates": {"value": v}})
-            if not page.got.wait(30):
-                raise RuntimeError("no vertices reached the page client within 30 s")
-            t1 = time.perf_counter()
-            if not studio.wait_rendered(serial, timeout=30):
+        _wait_registered(studio, lambda: page.frames > 0, end)
+        parts: list[dict] = []
+
+        def rendered() -> None:  # the server's breakdown of the move just seen
+            if not studio.wait_rendered(st.last.serial - 1, timeout=30):
                 raise RuntimeError("the studio did not render the move")
-            if i >= 3:
-                lat.append((t1 - t0) * 1e3)
-                parts.append(dict(studio.timings[-1]))
-        return lat, parts
+            parts.append(dict(studio.timings[-1]))
+
+        lat = page_moves(page, slider, n + WARMUP_MOVES, rendered, current)
+        return lat[WARMUP_MOVES:], parts[WARMUP_MOVES:]
+    finally:
+        page.close()
+
+
+def _moves_other_process(studio, slider: str, n: int, end: float, current: float) -> tuple[list[float], list[dict]]:
+    """The moves sent by a page client in a new Python process (``client_main``), like a browser."""
+    import json
+    import subprocess
+    import sys
+
+    before = studio.frames
+    proc = subprocess.Popen([sys.executable, "-m", "spectralmesh.bench.studio", str(studio.port), slider,
+                             str(n + WARMUP_MOVES), repr(current)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        ready = threading.Event()
+        lines: list[str] = []
+
+        def read() -> None:
+            for line in proc.stdout:
+                lines.append(line)
+                ready.set()
+
+        threading.Thread(target=read, daemon=True).start()
+        _wait_registered(studio, ready.is_set, end)
+        proc.stdin.write("go\n")
+        proc.stdin.flush()
+        if proc.wait(timeout=max(60.0, 5.0 * (n + WARMUP_MOVES))) != 0:
+            raise RuntimeError(f"the page client process exited with code {proc.returncode}")
+        end = time.monotonic() + 5
+        while not (lines and lines[-1].startswith("[")) and time.monotonic() < end:
+            time.sleep(0.02)  # the reader thread takes the last line
+        lat = json.loads(lines[-1])
+        if not studio.wait_rendered(studio.state.last.serial - 1, timeout=30):
+            raise RuntimeError("the studio did not finish the last move")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    frames = studio.frames - before
+    if frames < n + WARMUP_MOVES:
+        raise RuntimeError(f"the studio rendered {frames} frames for {n + WARMUP_MOVES} moves")
+    parts = [dict(t) for t in list(studio.timings)[-n:]]
+    return lat[WARMUP_MOVES:], parts
+
+
+def client_main(argv: list[str]) -> int:
+    """The page client process: PORT SLIDER_UUID MOVES CURRENT_VALUE. Prints ``ready`` once frames arrive, waits
+    for a line on stdin, makes the moves and prints their latencies (ms) as one JSON line."""
+    import json
+    import sys
+
+    port, slider, n, current = int(argv[0]), argv[1], int(argv[2]), float(argv[3])
+    page = PageClient(port, MESH_NODE)
+    try:
+        end = time.monotonic() + 60
+        while page.frames == 0:
+            if time.monotonic() > end:
+                return 1
+            time.sleep(0.05)
+        print("ready", flush=True)
+        sys.stdin.readline()
+        print(json.dumps(page_moves(page, slider, n, current=current)), flush=True)
+        return 0
     finally:
         page.close()
 
@@ -217,7 +314,7 @@ def _run(args, model_dir) -> list[dict]:
     n = model.n_vertices
     k = int(pipe.cuts[-1]) if pipe.cuts else None
     counts = [int(x) for x in str(args.thread_counts).split(",") if x.strip()]
-    base = {"model": str(model_dir), "gamma": model.gamma,
+    base = {"model": str(model_dir), "gamma": model.gamma, "client": getattr(args, "client", "process"),
             "graph_paths": "all run" if run_idle else "idle ones skipped"}
 
     for threads in counts:
@@ -258,7 +355,7 @@ def _run(args, model_dir) -> list[dict]:
             try:
                 if not studio.wait_rendered(0, timeout=60):
                     raise RuntimeError("the studio did not render")
-                lat, parts = _moves(studio, args.moves)
+                lat, parts = _moves(studio, args.moves, getattr(args, "client", "process"))
             finally:
                 studio.stop()
             med = {key: round(statistics.median(p[key] for p in parts), 3)
@@ -269,3 +366,9 @@ def _run(args, model_dir) -> list[dict]:
                                statistics.median(lat) / 1e3, len(lat), k=k, threads=threads, **_stats(lat),
                                server=med, **p95, **base))
     return recs
+
+
+if __name__ == "__main__":
+    import sys
+
+    raise SystemExit(client_main(sys.argv[1:]))
