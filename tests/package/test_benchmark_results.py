@@ -1,0 +1,38 @@
+"""The issue-28 figures quoted in README.md and BENCHMARKS.md are those of the committed benchmark
+results under docs/benchmarks/ (written by `bench studio --json` and scripts/time_evaluate.py)."""
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+RESULTS = ROOT / "docs" / "benchmarks"
+
+
+def _move_ms(name: str) -> float:
+    recs = json.loads((RESULTS / f"{name}.json").read_text())
+    recs = recs if isinstance(recs, list) else recs["records"]
+    (move,) = [r for r in recs if r["task"] == "move"]
+    return float(move["median_ms"])
+
+
+def test_studio_figures_are_the_committed_ones():
+    readme, bench = (ROOT / "README.md").read_text(), (ROOT / "BENCHMARKS.md").read_text()
+    default = _move_ms("studio_default_process")
+    trained = sorted(_move_ms(f"studio_trained_decoders_{c}") for c in ("process", "thread"))
+    assert f"in {default:.1f} ms (median, 1 thread, the page client in a process of its own)" in readme
+    assert f"a move took {trained[0]:.0f} and {trained[1]:.0f} ms in two runs" in readme
+    assert f"shipped default **{default:.1f} ms**" in bench
+    assert f"trained graph decoders {trained[0]:.0f}-{trained[1]:.0f} ms" in bench
+    for name in ("studio_default_process", "studio_default_thread", "studio_trained_decoders_process",
+                 "studio_trained_decoders_thread"):
+        assert f"| {_move_ms(name):.1f} ms |" in bench or f"| **{_move_ms(name):.1f} ms** |" in bench, name
+
+
+def test_evaluate_render_ratios_are_the_committed_ones():
+    bench = (ROOT / "BENCHMARKS.md").read_text()
+    for when in ("before", "after"):
+        doc = json.loads((RESULTS / f"evaluate_multi300_{when}.json").read_text())
+        r = doc["renders"]
+        assert r["tiles"] > 0
+        assert f"| **{r['ratio_of_sums']:.2f}** |" in bench, when
+        assert f"{r['inside_sum_s']:.2f} s | {r['alone_sum_s']:.2f} s" in bench, when
+        assert f"| {doc['wall_seconds']:.0f} s | {doc['variants']['ours_e']['train_seconds']:.0f} s |" in bench, when
