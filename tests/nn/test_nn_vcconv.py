@@ -301,3 +301,40 @@ def test_buckets_cover_every_row_once():
     padded = sum(len(b) * counts[b].max() for b in buckets)
     assert padded < 0.9 * len(counts) * counts.max()  # less padding than one bucket
     assert len(plan_buckets(np.full(50, 7))) == 1
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("batch", [1, 3, 5])
+def test_small_inference_takes_sparse_products_with_the_same_sums(small_hierarchy, dtype, batch):
+    """With the cache on, inference on <= FOLD_MAX_BATCH meshes sums a transposed layer's slot rows
+    and the up residual as sparse products of cached matrices; they equal the per-bucket index_add
+    of training (float64 to 1e-12, float32 to 1e-6) and follow a weight change; a larger batch or
+    the cache off never takes them."""
+    from spectralmesh.nn import vcconv
+
+    lv = small_hierarchy.levels[1]
+    torch.manual_seed(3)
+    blk = _randomise(UpBlock(lv, 5, 3, activation=True, n_basis=6)).to(dtype).eval()
+    z = torch.randn(lv.n_out, batch, 5, dtype=dtype)
+    tol = dict(rtol=1e-12, atol=1e-12) if dtype == torch.float64 else dict(rtol=1e-6, atol=1e-6)
+    calls = []
+    orig = VCConvTranspose.scatter_sum, ResidualUp.weight_matrix
+    VCConvTranspose.scatter_sum = lambda self, u: calls.append("scatter") or orig[0](self, u)
+    ResidualUp.weight_matrix = lambda self, d: calls.append("residual") or orig[1](self, d)
+    try:
+        for cache in (False, True):
+            inference_cache(blk, cache)
+            for step in range(2):
+                with torch.enable_grad():
+                    ref = blk(z).detach()
+                with torch.no_grad():
+                    got = blk(z)
+                torch.testing.assert_close(got, ref, **tol)
+                with torch.no_grad():
+                    blk.conv.coeff.mul_(-0.7)
+                    blk.res.rho.add_(0.25)
+            small = cache and batch <= vcconv.FOLD_MAX_BATCH
+            assert sorted(set(calls)) == (["residual", "scatter"] if small else []), (cache, calls)
+            calls.clear()
+    finally:
+        VCConvTranspose.scatter_sum, ResidualUp.weight_matrix = orig

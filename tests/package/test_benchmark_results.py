@@ -36,3 +36,16 @@ def test_evaluate_render_ratios_are_the_committed_ones():
         assert f"| **{r['ratio_of_sums']:.2f}** |" in bench, when
         assert f"{r['inside_sum_s']:.2f} s | {r['alone_sum_s']:.2f} s" in bench, when
         assert f"| {doc['wall_seconds']:.0f} s | {doc['variants']['ours_e']['train_seconds']:.0f} s |" in bench, when
+
+
+def test_small_inference_figures_are_the_committed_ones():
+    bench = (ROOT / "BENCHMARKS.md").read_text()
+    ab = json.loads((RESULTS / "decode_sparse_ab.json").read_text())
+    med = ab["median_ms"]
+    assert ab["max_rel_diff"] < 1e-6 and len(ab["rounds_ms"]) > 1
+    assert f"| {med['index_add']:.2f} ms | **{med['sparse']:.2f} ms** | {ab['ratio']:.3f} |" in bench
+    for i in (1, 2):
+        for name in (f"studio_q16_index_add_{i}", f"studio_q16_sparse_{i}"):
+            recs = json.loads((RESULTS / f"{name}.json").read_text())
+            (move,) = [r for r in recs if r["task"] == "move"]
+            assert f"{move['median_ms']:.1f} ms ({move['server']['network_ms']:.1f} ms)" in bench, name

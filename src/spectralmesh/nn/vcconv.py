@@ -30,6 +30,7 @@ it to the (activated) convolution output: ``y = ELU(conv(x)) + res(x)`` (4.3).
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import torch
@@ -242,6 +243,33 @@ class _PairLayer(nn.Module):
             self._frozen[name] = hit
         return hit[1]
 
+    def small_inference(self, x: torch.Tensor) -> bool:
+        """Inference on at most :data:`FOLD_MAX_BATCH` meshes with the cache on (a studio decode):
+        the paths that take sparse products of cached matrices instead of per-bucket scatters."""
+        return (self._frozen is not None and x.shape[1] <= FOLD_MAX_BATCH and not self.training
+                and not torch.is_grad_enabled() and not torch.is_autocast_enabled(x.device.type))
+
+    def slot_sources(self) -> torch.Tensor:
+        """(n_slots,) the row (centre / coarse vertex) every slot belongs to."""
+        return torch.cat([getattr(self, f"rows{b}").repeat_interleave(k) for b, (_, _, k) in enumerate(self.buckets)])
+
+    def _csr(self, rows: torch.Tensor, cols: torch.Tensor, values: torch.Tensor, shape) -> torch.Tensor:
+        """A sparse CSR matrix of the real pairs' entries (padded slots dropped; duplicates summed)."""
+        keep = self.slot_mask()
+        with warnings.catch_warnings():  # CSR is a beta feature of PyTorch: it says so once per call
+            warnings.simplefilter("ignore", UserWarning)
+            coo = torch.sparse_coo_tensor(torch.stack([rows[keep], cols[keep]]), values[keep], shape)
+            return coo.coalesce().to_sparse_csr()
+
+    def scatter_matrix(self, dtype: torch.dtype) -> torch.Tensor:
+        """(n_out, n_slots) CSR with a 1 where slot ``s`` writes to output row ``idx[s]``: the sum of
+        the per-slot rows of a transposed layer as one sparse product (structure only; cached)."""
+        def make():
+            t = self.slot_targets()
+            return self._csr(t, torch.arange(self.n_slots, device=t.device),
+                             torch.ones(self.n_slots, dtype=dtype, device=t.device), (self.n_out, self.n_slots))
+        return self.frozen(f"scatter {dtype}", (), make)
+
     def _init_coeff(self, n_basis: int) -> torch.Tensor:
         std = math.sqrt(self.n_out / self.n_pairs)  # 1 / sqrt(pairs per output vertex)
         return torch.randn(self.n_slots, n_basis) * std * self.slot_mask()[:, None]
@@ -340,17 +368,32 @@ class VCConvTranspose(_Conv):
         B = x.shape[1]
         M, Ci, Co = self.n_basis, self.c_in, self.c_out
         W = self.basis.permute(1, 0, 2).reshape(Ci, M * Co)
-        y = None
+        small = self.small_inference(x)
+        y = u_all = None
         for b in range(len(self.buckets)):
-            _, idx, _, _, r, k = self.bucket(b)
+            _, idx, _, off, r, k = self.bucket(b)
             xb = self.bucket_rows(x, b)
             T = (xb.reshape(r * B, Ci) @ W).view(r, B, M, Co).transpose(1, 2).reshape(r, M, B * Co)
             A = self.pair_coeff(b)  # (R_b, K_b, M)
+            if small:  # every slot's row in one buffer, summed below in one sparse product
+                if u_all is None:
+                    u_all = T.new_empty(self.n_slots, B * Co)
+                torch.bmm(A.to(T.dtype), T, out=u_all[off:off + r * k].view(r, k, B * Co))
+                continue
             u = torch.bmm(A, T)  # (R_b, K_b, B*Co): contribution of coarse c to its k-th fine vertex
             if y is None:
                 y = u.new_zeros(self.n_out, B * Co)
             y = y.index_add_(0, idx, u.view(r * k, B * Co))
+        if small:
+            y = self.scatter_sum([u_all])
         return y.view(self.n_out, B, Co) + self.bias.to(y.dtype)
+
+    def scatter_sum(self, per_slot: list[torch.Tensor]) -> torch.Tensor:
+        """Output rows (n_out, J) from per-slot rows in slot order (one (n_slots, J) tensor, or the
+        buckets' (R_b K_b, J) blocks): the scatter of :meth:`forward` as one product with
+        :meth:`scatter_matrix` (inference only; the same sums, each row's in slot order)."""
+        u = per_slot[0] if len(per_slot) == 1 else torch.cat(per_slot)
+        return torch.sparse.mm(self.scatter_matrix(u.dtype), u)
 
     def flops(self) -> int:
         M, Ci, Co = self.n_basis, self.c_in, self.c_out
@@ -450,10 +493,18 @@ class ResidualUp(_Residual):
         s = s.clamp_min(1e-12)
         return torch.cat([(w / gather_rows(s, self.bucket(b)[1]).view(w.shape)).reshape(-1) for b, w in enumerate(ws)])
 
+    def weight_matrix(self, dtype: torch.dtype) -> torch.Tensor:
+        """(n_out, n_in) CSR of the normalised pair weights: the residual as one sparse product
+        (inference on a few meshes, cached per state of ``rho``)."""
+        return self.frozen(f"csr {dtype}", self.rho, lambda: self._csr(
+            self.slot_targets(), self.slot_sources(), self.weights().to(dtype), (self.n_out, self.n_in)))
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         B = x.shape[1]
         xm = self._mixed(x)
         J = B * self.c_out
+        if self.small_inference(x):
+            return torch.sparse.mm(self.weight_matrix(xm.dtype), xm.reshape(self.n_in, J)).view(self.n_out, B, self.c_out)
         w_all = self.weights()
         y = xm.new_zeros(self.n_out, J)
         for b in range(len(self.buckets)):
@@ -578,11 +629,16 @@ class UpBlock(nn.Module):
         convolution's basis product, pair contraction and scatter plus the residual's (the same
         sums in another order: equal to ~1e-7 relative)."""
         conv, B, Co = self.conv, x.shape[1], self.conv.c_out
-        y = x.new_zeros(conv.n_out, B * Co)
+        us = []
+        u_all = x.new_empty(conv.n_slots, Co) if B == 1 else None  # one mesh: bmm writes slot rows in place
         for b, K in enumerate(self.folded_kernels()):
-            _, idx, _, _, r, k = conv.bucket(b)
+            _, idx, _, off, r, k = conv.bucket(b)
+            if u_all is not None:
+                torch.bmm(conv.bucket_rows(x, b), K, out=u_all[off:off + r * k].view(r, 1, k * Co))
+                continue
             u = torch.bmm(conv.bucket_rows(x, b), K)  # (R_b, B, K_b Cout)
-            y = y.index_add_(0, idx, u.view(r, B, k, Co).transpose(1, 2).reshape(r * k, B * Co))
+            us.append(u.view(r, B, k, Co).transpose(1, 2).reshape(r * k, B * Co))
+        y = conv.scatter_sum([u_all] if u_all is not None else us)
         return y.view(conv.n_out, B, Co) + conv.bias.to(y.dtype)
 
     def flops(self) -> int:
