@@ -49,3 +49,28 @@ def test_small_inference_figures_are_the_committed_ones():
             recs = json.loads((RESULTS / f"{name}.json").read_text())
             (move,) = [r for r in recs if r["task"] == "move"]
             assert f"{move['median_ms']:.1f} ms ({move['server']['network_ms']:.1f} ms)" in bench, name
+
+
+def test_step_bound_figures_are_the_committed_ones():
+    bench = (ROOT / "BENCHMARKS.md").read_text()
+    speedups = []
+    for i in (1, 2):
+        x = json.loads((RESULTS / f"step_bound_{i}.json").read_text())
+        pm = x["profiled_ms"]
+        assert abs(pm["gemm"] + pm["per_slot"] + pm["rest"] - pm["total"]) < 0.5
+        bound = pm["gemm"] + x["slot_gflop_per_step"] / x["fused_gflops"] * 1e3 + pm["rest"]
+        assert abs(bound - x["bound_ms"]) < 1.0 and abs(pm["total"] / bound - x["bound_speedup"]) < 0.01
+        row = (f"| {i} | {x['step_ms']:.0f} ms | {pm['total']:.0f} ms | {pm['gemm']:.0f} ms ({x['gemm_gflops']:.0f} "
+               f"GFLOP/s) | {pm['per_slot']:.0f} ms | {pm['rest']:.0f} ms | {x['fused_gflops']:.1f} GFLOP/s | "
+               f"{x['slot_at_fused_ms']:.0f} ms | {x['bound_ms']:.0f} ms | **{x['bound_speedup']:.2f}x** |")
+        assert row in bench, i
+        best = pm["total"] / (pm["gemm"] + x["slot_gflop_per_step"] / 79.0 * 1e3 + pm["rest"])
+        speedups.append((x["bound_speedup"], best))
+    (lo, _), (hi, _) = sorted(speedups)
+    assert f"at most **{lo:.2f}-{hi:.2f}x** faster" in bench
+    best = sorted(b for _, b in speedups)
+    assert f"{best[0]:.2f}-{best[1]:.2f}x (runs 1 and 2)" in " ".join(bench.split())
+    xs = [json.loads((RESULTS / f"step_bound_{i}.json").read_text()) for i in (1, 2)]
+    rates = sorted(x["gemm_gflops"] for x in xs)
+    shares = sorted(100 * x["profiled_ms"]["gemm"] / x["profiled_ms"]["total"] for x in xs)
+    assert f"already at {rates[0]:.0f}-{rates[1]:.0f} GFLOP/s, are {shares[0]:.0f}-{shares[1]:.0f} % of it" in bench
