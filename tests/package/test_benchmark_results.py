@@ -74,3 +74,16 @@ def test_step_bound_figures_are_the_committed_ones():
     rates = sorted(x["gemm_gflops"] for x in xs)
     shares = sorted(100 * x["profiled_ms"]["gemm"] / x["profiled_ms"]["total"] for x in xs)
     assert f"already at {rates[0]:.0f}-{rates[1]:.0f} GFLOP/s, are {shares[0]:.0f}-{shares[1]:.0f} % of it" in bench
+
+
+def test_latest_make_test_figure_is_the_committed_log():
+    """The latest suite run quoted in BENCHMARKS.md is the one in its committed pytest log."""
+    import re
+
+    bench = (ROOT / "BENCHMARKS.md").read_text()
+    log = (RESULTS / "make_test_e14b6dd.txt").read_text()
+    m = re.search(r"(\d+) passed, (\d+) skipped in ([\d.]+)s", log)
+    passed, skipped, sec = int(m.group(1)), int(m.group(2)), float(m.group(3))
+    assert f"{passed} passed, {skipped} skipped in **{sec:.0f} s ({sec / 60:.1f} min)**" in bench
+    assert f"**{sec / 60:.1f} min** in the latest" in bench
+    assert f"margin to 12 min is {720 - sec:.0f} s" in bench
