@@ -17,9 +17,9 @@ two outputs to JSON:
     python scripts/decode_sparse_ab.py PREPARED OUT.json [--rounds 12] [--per-round 10]
 """
 import argparse
+import importlib.util
 import json
 import statistics
-import tempfile
 import time
 from pathlib import Path
 
@@ -28,17 +28,14 @@ import torch
 from spectralmesh.bench.common import machine_info
 from spectralmesh.nn import vcconv
 from spectralmesh.nn.vcconv import inference_cache
-from spectralmesh.train.loop import build_run, resolve_settings
 
 
 def build(prep: Path):
-    st = resolve_settings(prep, Path(tempfile.mkdtemp()) / "run", preset="quick", device="cpu", precision="fp32")
-    model = build_run(st).model
-    torch.manual_seed(0)
-    for kind in ("encoders", "decoders"):
-        for m in getattr(model, kind).values():
-            for blk in m.blocks:
-                blk.reset_parameters(zero=False)
+    """The ``quick`` model with random non-zero weights (scripts/profile_layers.py), inference cache on."""
+    spec = importlib.util.spec_from_file_location("profile_layers", Path(__file__).with_name("profile_layers.py"))
+    layers = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(layers)
+    model = layers.build(prep)
     model.eval()
     inference_cache(model)
     return model
