@@ -600,10 +600,8 @@ class UpBlock(nn.Module):
         return y + self.res(x)
 
     def _can_fold(self, x: torch.Tensor) -> bool:
-        """A last block (no ELU, with a channel mix) at inference, cache on, on a few meshes, no autocast."""
-        return (not self.activation and self.res.mix is not None and x.shape[1] <= FOLD_MAX_BATCH
-                and self.conv._frozen is not None and not self.training and not torch.is_grad_enabled()
-                and not torch.is_autocast_enabled(x.device.type))
+        """A last block (no ELU, with a channel mix) on the small-inference path (:meth:`_PairLayer.small_inference`)."""
+        return not self.activation and self.res.mix is not None and self.conv.small_inference(x)
 
     def folded_kernels(self) -> list[torch.Tensor]:
         """Per bucket the pair kernels of the whole block, ``K_p = sum_m A_pm W_m + w_p mix``
