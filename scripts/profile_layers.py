@@ -31,7 +31,12 @@ def build(prep):
     from spectralmesh.train.loop import build_run, resolve_settings
 
     st = resolve_settings(prep, Path(tempfile.mkdtemp()) / "run", preset="quick", device="cpu", precision="fp32")
-    model = build_run(st).model
+    return randomise(build_run(st).model)
+
+
+def randomise(model):
+    """Every encoder and decoder block of ``model`` with random non-zero weights (seed 0): a trained
+    model's cost and numerics, where a fresh or closed-form start leaves the last blocks at zero."""
     torch.manual_seed(0)
     for kind in ("encoders", "decoders"):
         for m in getattr(model, kind).values():

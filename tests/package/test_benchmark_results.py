@@ -87,3 +87,31 @@ def test_latest_make_test_figure_is_the_committed_log():
     assert f"{passed} passed, {skipped} skipped in **{sec:.0f} s ({sec / 60:.1f} min)**" in bench
     assert f"**{sec / 60:.1f} min** in the latest" in bench
     assert f"margin to 12 min is {720 - sec:.0f} s" in bench
+
+
+def test_band_swap_recheck_reproduces_the_committed_ablation():
+    """docs/evaluation.md's recheck: the rerun configurations equal the committed ablation rows to
+    the tolerances it quotes, both seeds kept epoch 0, and the cache-on/off figures are the file's."""
+    ev = (ROOT / "docs" / "evaluation.md").read_text()
+    check, ref = ROOT / "docs" / "evaluation" / "ablation_recheck", ROOT / "docs" / "evaluation" / "ablation"
+    rel = leak = 0.0
+    for name in ("pca_eh", "lin_eh_c_sel", "lin_eh_c_sel_s1"):
+        a, b = (json.loads((d / f"{name}.json").read_text()) for d in (check, ref))
+        if name != "pca_eh":
+            assert a["selected_epoch"] == b["selected_epoch"] == 0, name
+        for part in ("test", "swap"):
+            for key, v in b[part].items():
+                if not isinstance(v, float):
+                    continue
+                if "leak" in key:
+                    leak = max(leak, abs(a[part][key] - v))
+                else:
+                    rel = max(rel, abs(a[part][key] - v) / abs(v))
+    assert rel <= 8.3e-13 * 1.01 and leak <= 7.5e-16 * 1.01, (rel, leak)
+    assert "to 8.3e-13 relative" in ev and "to 7.5e-16 absolute" in ev
+    rows = {r["batch"]: r for r in json.loads((check / "inference_cache.json").read_text())["rows"]}
+    few = f"{max(rows[1]['max_rel_diff'], rows[4]['max_rel_diff']):.1e}".replace("e-0", "e-")
+    assert f"difference of {few} at batch 1 and 4" in ev
+    assert rows[16]["max_rel_diff"] == 0 and "0 at batch 16" in ev
+    lo, hi = min(r["graph_part_rel"] for r in rows.values()), max(r["graph_part_rel"] for r in rows.values())
+    assert f"{100 * lo:.0f}-{100 * hi:.0f} %" in ev

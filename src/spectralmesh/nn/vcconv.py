@@ -243,11 +243,17 @@ class _PairLayer(nn.Module):
             self._frozen[name] = hit
         return hit[1]
 
-    def small_inference(self, x: torch.Tensor) -> bool:
-        """Inference on at most :data:`FOLD_MAX_BATCH` meshes with the cache on (a studio decode):
-        the paths that take sparse products of cached matrices instead of per-bucket scatters."""
+    def inference_on_few(self, x: torch.Tensor) -> bool:
+        """Inference on at most :data:`FOLD_MAX_BATCH` meshes with the cache on (a studio decode),
+        nothing recording gradients, no autocast: when the folded last block
+        (:meth:`UpBlock._can_fold`) and the sparse sums (:meth:`small_inference`) apply."""
         return (self._frozen is not None and x.shape[1] <= FOLD_MAX_BATCH and not self.training
                 and not torch.is_grad_enabled() and not torch.is_autocast_enabled(x.device.type))
+
+    def small_inference(self, x: torch.Tensor) -> bool:
+        """The paths that take sparse products of cached matrices instead of per-bucket scatters:
+        :meth:`inference_on_few` (a switch of its own, which scripts/decode_sparse_ab.py turns off)."""
+        return self.inference_on_few(x)
 
     def slot_sources(self) -> torch.Tensor:
         """(n_slots,) the row (centre / coarse vertex) every slot belongs to."""
@@ -600,8 +606,8 @@ class UpBlock(nn.Module):
         return y + self.res(x)
 
     def _can_fold(self, x: torch.Tensor) -> bool:
-        """A last block (no ELU, with a channel mix) on the small-inference path (:meth:`_PairLayer.small_inference`)."""
-        return not self.activation and self.res.mix is not None and self.conv.small_inference(x)
+        """A last block (no ELU, with a channel mix) at inference on a few meshes (:meth:`_PairLayer.inference_on_few`)."""
+        return not self.activation and self.res.mix is not None and self.conv.inference_on_few(x)
 
     def folded_kernels(self) -> list[torch.Tensor]:
         """Per bucket the pair kernels of the whole block, ``K_p = sum_m A_pm W_m + w_p mix``
