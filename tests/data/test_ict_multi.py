@@ -205,7 +205,7 @@ def test_pores_are_seeded_and_scaled(ict_root):
     assert np.allclose(a[0], 2 * a[2], rtol=1e-12, atol=0)  # same seed: same pattern, scaled
     assert not np.allclose(a[0], a[1])
     # RMS over the mask: sum_v m_v h_v^2 / sum_v m_v mask_v^2 = amplitude^2
-    mass = tmpl._pore_ops[2]
+    mass = tmpl._pores.mass
     rms = np.sqrt((mass * a[0] ** 2).sum() / (mass * tmpl.pore_mask ** 2).sum())
     assert abs(rms - 0.004) < 1e-12
     mask = tmpl.pore_mask  # the smoothed face range: the back of the head and the neck stay smooth

@@ -15,7 +15,7 @@ import sys
 from ..errors import SpectralMeshError
 from .options import OneLineParser
 
-COMMAND_MODULES = ["data", "spectrum", "prepare", "train", "apps", "export", "evaluate", "bench", "demo", "studio"]
+COMMAND_MODULES = ["data", "spectrum", "prepare", "train", "apps", "export", "evaluate", "pose", "bench", "demo", "studio"]
 
 
 def build_parser() -> argparse.ArgumentParser:

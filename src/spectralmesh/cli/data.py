@@ -74,11 +74,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     i.set_defaults(func=_ict)
     import importlib
 
-    try:
-        data_multi = importlib.import_module(f"{__package__}.data_multi")
-    except ModuleNotFoundError as e:
-        if e.name != f"{__package__}.data_multi":
-            raise
-    else:
-        data_multi.register(dsub)
+    for name in ("data_multi", "data_anny"):
+        try:
+            mod = importlib.import_module(f"{__package__}.{name}")
+        except ModuleNotFoundError as e:
+            if e.name != f"{__package__}.{name}":
+                raise
+        else:
+            mod.register(dsub)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])

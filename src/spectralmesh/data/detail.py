@@ -302,6 +302,59 @@ def _frame(fam: WrinkleFamily, X: np.ndarray, normals: np.ndarray, lm: np.ndarra
     return FamilyFrame(c, t1, t2, nc, sup, u[sup], v[sup], mask[sup])
 
 
+class BandNoise:
+    """The pore field (D3) on any mesh: white noise filtered by a difference of two implicit
+    diffusions, peaked at ``wavelength`` (the mesh's units), times ``mask`` (N,) (default 1).
+
+    ``M + t K`` is symmetric positive definite, so each step is factored once (SuperLU, symmetric
+    ordering, no pivoting)."""
+
+    def __init__(self, V: np.ndarray, F: np.ndarray, wavelength: float, mask: np.ndarray | None = None):
+        import scipy.sparse as sp
+        from scipy.sparse.linalg import splu
+
+        from ..spectral import laplace_operators
+        from ..spectral.threads import blas_threads
+
+        self.stiffness, self.mass = laplace_operators(V, F)
+        M = sp.diags(self.mass)
+        lam = (2.0 * np.pi / wavelength) ** 2
+        t1, t2 = 0.5 / lam, 2.0 / lam
+
+        def factor(t):
+            return splu(sp.csc_matrix(M + t * self.stiffness), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                        options={"SymmetricMode": True})
+
+        with blas_threads():
+            self._s1, self._s2 = factor(t1), factor(t2)
+        self.mask = np.ones(len(self.mass)) if mask is None else np.asarray(mask, dtype=np.float64)
+
+    def heights(self, seeds: np.ndarray, amplitude: np.ndarray) -> np.ndarray:
+        """(n, N) noise of RMS ``amplitude`` over the mask (mass-weighted), one seed per mesh.
+
+        The white noise of mesh b is ``default_rng(seeds[b]).standard_normal(N) * sqrt(mean(m) / m)``
+        (area-weighted: every patch of skin gets the same variance), so a mesh's field depends on
+        its seed alone. Meshes with amplitude 0 are skipped (zeros)."""
+        seeds = np.asarray(seeds, dtype=np.int64)
+        amplitude = np.asarray(amplitude, dtype=np.float64)
+        mass, mask = self.mass, self.mask
+        out = np.zeros((len(seeds), len(mass)))
+        live = np.flatnonzero(amplitude != 0)
+        if len(live) == 0:
+            return out
+        from ..spectral.threads import blas_threads
+
+        w = np.sqrt(mass.mean() / mass)
+        xi = np.stack([np.random.default_rng(int(seeds[b])).standard_normal(len(mass)) for b in live], axis=1)
+        rhs = mass[:, None] * (xi * w[:, None])
+        with blas_threads():  # SuperLU's small supernode kernels: one thread (5x faster on 2 busy cores)
+            g = (self._s1.solve(rhs) - self._s2.solve(rhs)).T  # (len(live), N)
+        wm = mass * mask * mask
+        rms = np.sqrt((g * g) @ wm / wm.sum())
+        out[live] = amplitude[live, None] * mask[None] * g / rms[:, None]
+        return out
+
+
 class DetailTemplate:
     """The neutral head with everything the detail needs, computed once (see module docstring).
 
@@ -364,62 +417,34 @@ class DetailTemplate:
     # ------------------------------------------------------------------------ pores (sparse)
 
     @functools.cached_property
-    def _pore_ops(self):
-        import scipy.sparse as sp
+    def _pores(self) -> "BandNoise":
         from scipy.sparse.linalg import splu
-
-        from ..spectral import laplace_operators
-
-        K, mass = laplace_operators(self.V, self.F)
-        M = sp.diags(mass)
-        lam = (2.0 * np.pi / PORE_WAVELENGTH) ** 2
-        t1, t2 = 0.5 / lam, 2.0 / lam
-
-        def factor(t):  # M + t K is symmetric positive definite: symmetric ordering, no pivoting
-            return splu(sp.csc_matrix(M + t * K), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                        options={"SymmetricMode": True})
+        import scipy.sparse as sp
 
         from ..spectral.threads import blas_threads
 
-        with blas_threads():
-            s1, s2, sm = factor(t1), factor(t2), factor(PORE_MASK_TIME)
+        noise = BandNoise(self.V, self.F, PORE_WAVELENGTH)
+        with blas_threads():  # M + t K is symmetric positive definite: symmetric ordering, no pivoting
+            sm = splu(sp.csc_matrix(sp.diags(noise.mass) + PORE_MASK_TIME * noise.stiffness),
+                      permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
         face = np.zeros(self.n_vertices)
         face[:min(FACE_VERTICES, self.n_vertices)] = 1.0
-        smooth = sm.solve(mass * face)
+        smooth = sm.solve(noise.mass * face)
         mask = smoothstep((smooth - 0.2) / 0.6)
         for k in ("eye_L", "eye_R", "mouth"):
             mask = mask * self.keepouts[k]
-        return s1, s2, mass, mask
+        noise.mask = mask
+        return noise
 
     @property
     def pore_mask(self) -> np.ndarray:
         """(N,) where pores are: smoothed face range x eye and lip keep-outs."""
-        return self._pore_ops[3]
+        return self._pores.mask
 
     def pore_heights(self, seeds: np.ndarray, amplitude: np.ndarray) -> np.ndarray:
-        """(n, N) band-limited noise (D3), RMS ``amplitude`` (cm) over the pore mask, per-mesh seed.
-
-        The white noise of mesh b is ``default_rng(seeds[b]).standard_normal(N) * sqrt(mean(m) / m)``,
-        so a mesh's pores depend on its seed alone. Meshes with amplitude 0 are skipped (zeros).
-        """
-        seeds = np.asarray(seeds, dtype=np.int64)
-        amplitude = np.asarray(amplitude, dtype=np.float64)
-        out = np.zeros((len(seeds), self.n_vertices))
-        live = np.flatnonzero(amplitude != 0)
-        if len(live) == 0:
-            return out
-        from ..spectral.threads import blas_threads
-
-        s1, s2, mass, mask = self._pore_ops
-        w = np.sqrt(mass.mean() / mass)
-        xi = np.stack([np.random.default_rng(int(seeds[b])).standard_normal(self.n_vertices) for b in live], axis=1)
-        rhs = mass[:, None] * (xi * w[:, None])
-        with blas_threads():  # SuperLU's small supernode kernels: one thread (5x faster on 2 busy cores)
-            g = (s1.solve(rhs) - s2.solve(rhs)).T  # (len(live), N)
-        wm = mass * mask * mask
-        rms = np.sqrt((g * g) @ wm / wm.sum())
-        out[live] = amplitude[live, None] * mask[None] * g / rms[:, None]
-        return out
+        """(n, N) band-limited noise (D3), RMS ``amplitude`` (cm) over the pore mask, per-mesh seed
+        (:meth:`BandNoise.heights`)."""
+        return self._pores.heights(seeds, amplitude)
 
     def geometry_json(self) -> dict:
         """The families' specs and frames, for the manifest (documentation; not read back)."""

@@ -718,15 +718,6 @@ def read_manifest(folder: str | Path) -> dict[str, Any]:
     return doc
 
 
-def is_ict_multi(folder: str | Path) -> bool:
-    """Whether ``folder`` is an ``ict-multi`` data set (its manifest.json names this format): a set
-    whose factors give band swaps a ground truth."""
-    from ..io.files import read_json
-
-    man = Path(folder) / "manifest.json"
-    return man.is_file() and read_json(man, "manifest").get("format") == FORMAT
-
-
 def load_factors(folder: str | Path) -> MultiFactors:
     """The exact factors a folder was written with (``synthesize`` of them gives its meshes)."""
     doc = read_manifest(folder)
@@ -772,3 +763,28 @@ def render_detail_figure(path: str | Path, seed: int = 0, rows: int = 3, candida
     figure_grid(tiles, row_labels=labels, col_labels=cols, colorbars=[scale], path=path,
                 title=f"ict-multi seed {seed}: ICT identity + expressions, with and without wrinkles and pores")
     return Path(path)
+
+
+# ------------------------------------------------------------------------------ factor set
+
+def _register() -> None:
+    from .factor_sets import FACTOR_SETS, FactorSet
+
+    @FACTOR_SETS.register(FORMAT)
+    class IctMultiFactorSet(FactorSet):
+        """An ``ict-multi`` folder: groups identity, expression and detail (wrinkles and pores)."""
+
+        groups = FACTOR_GROUPS
+
+        def __init__(self, folder):
+            super().__init__(folder)
+            self.manifest = read_manifest(folder)
+            self.factors = load_factors(folder)
+            self.region = self.manifest.get("region", "head")
+
+        def truth(self, a, b=None, group=None):
+            f = self.factors.subset(a) if b is None else swap_group(self.factors, a, b, group)
+            return synthesize(f, region=self.region)[0]
+
+
+_register()

@@ -116,22 +116,17 @@ def band_swap_scores(model, dataset: str | Path, names: list[str], n_pairs: int 
 
 def group_truths(dataset: str | Path, pairs: list[tuple[str, str]], groups=None) -> tuple[np.ndarray, np.ndarray, dict]:
     """(A, B, {group: T_group}) in input units: T_group is A with B's factor group (identity,
-    expression or detail) for ``pairs`` of mesh names of an ict-multi folder."""
-    from ..data.ict_multi import FACTOR_GROUPS, load_factors, read_manifest, swap_group, synthesize
+    expression or detail of ict-multi; phenotype, pose or detail of anny) for ``pairs`` of mesh
+    names of a folder with known factors (:func:`spectralmesh.data.factor_sets.factor_set`)."""
+    from ..data.factor_sets import factor_set
 
-    dataset = Path(dataset)
-    man = read_manifest(dataset)
-    factors = load_factors(dataset)
-    index = {Path(m).stem: i for i, m in enumerate(man["meshes"])}
-    missing = [n for p in pairs for n in p if n not in index]
-    if missing:
-        raise SpectralMeshError(f"{dataset}/manifest.json: no factors for mesh {missing[0]!r}")
-    a = np.array([index[p[0]] for p in pairs])
-    b = np.array([index[p[1]] for p in pairs])
-    region = man.get("region", "head")
-    A, _ = synthesize(factors.subset(a), region=region)
-    B, _ = synthesize(factors.subset(b), region=region)
-    T = {g: synthesize(swap_group(factors, a, b, g), region=region)[0] for g in (groups or FACTOR_GROUPS)}
+    fs = factor_set(dataset)
+    if fs is None:
+        raise SpectralMeshError(f"{dataset}: no manifest.json of a generator with known factors (band swaps need one)")
+    a = fs.index([p[0] for p in pairs])
+    b = fs.index([p[1] for p in pairs])
+    A, B = fs.truth(a), fs.truth(b)
+    T = {g: fs.truth(a, b, g) for g in (groups or fs.groups)}
     return A, B, T
 
 

@@ -157,9 +157,9 @@ def band_study(cfg: BandStudyConfig) -> dict:
         od.check_empty()
     od.mkdir()
     presets = [cfg.preset] + ([REFERENCE_PRESET] if cfg.reference and cfg.preset != REFERENCE_PRESET else [])
-    from ..data.ict_multi import is_ict_multi
+    from ..data.factor_sets import has_factors
 
-    multi = is_ict_multi(cfg.dataset)
+    multi = has_factors(cfg.dataset)
     digest = _dataset_digest(cfg.dataset)
     _say(f"band sets {'; '.join(','.join(map(str, s)) for s in cfg.band_sets)}; presets {', '.join(presets)}; "
          f"seed {cfg.seed}" + ("; band swaps against the generator's factors" if multi else ""))

@@ -306,9 +306,9 @@ def _applications(cfg: EvalConfig, results: dict) -> dict:
     out["disentanglement_rows"], out["disentanglement"] = rows, raw
     rows, raw = diversity_rows(models, load_aligned(prep, "train"), seed=cfg.seed)
     out["diversity_rows"], out["diversity"] = rows, raw
-    from ..data.ict_multi import is_ict_multi
+    from ..data.factor_sets import has_factors
 
-    if is_ict_multi(cfg.dataset):
+    if has_factors(cfg.dataset):
         from ..eval.swap import band_swap_scores
 
         names = split_names(prep, "test")

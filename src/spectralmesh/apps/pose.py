@@ -1,0 +1,307 @@
+"""The bands of new poses: a map from the skeleton's pose (and the phenotype) to each band's code.
+
+The paper's section 8 proposes to learn "the relationships between these parts and the movements
+of the skeleton" and to "synthesise mean, low- and high-frequency parts of new poses". A
+:class:`PoseMap` is fitted on the training split of a model trained on a ``data anny`` set
+(:mod:`spectralmesh.data.articulated`, whose manifest holds every mesh's pose and phenotype):
+
+    x = [vec(R_j - I) for every posed bone j, phi]          (SMPL's pose-blend-shape feature,
+                                                              Loper et al. 2015; phi the phenotype)
+    z_band = f_band((x - mu_x) / sigma_x)                   (P1)
+
+the codes ``z`` being the model's own codes of the training meshes (``MeshModel.encode``), so a
+synthesis decodes through the same band decoders as a reconstruction:
+
+* ``ridge``: ``f`` affine, fitted by ridge regression on the centred, standardised features,
+  ``W = (X^T X + alpha I)^-1 X^T (Z - mean Z)``, with ``alpha`` the value of :data:`ALPHAS`
+  with the lowest validation error of the standardised codes;
+* ``mlp``: a small network (two hidden layers of :data:`HIDDEN` units, SiLU), trained with Adam
+  on the standardised codes; the state with the lowest validation error is kept.
+
+Files (``--out``): ``pose_map.json`` (format, kind, part table, the model it maps into, features,
+alpha or the network's shape, the fit's scores) and ``pose_map.safetensors`` (every array);
+loading reads JSON and safetensors only.
+"""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import SpectralMeshError
+
+FORMAT = "spectralmesh-pose-map"
+VERSION = 1
+JSON_NAME = "pose_map.json"
+TENSORS_NAME = "pose_map.safetensors"
+KINDS = ("ridge", "mlp")
+#: ridge penalties tried (on standardised features; chosen on the validation split)
+ALPHAS = tuple(10.0 ** e for e in range(-4, 5))
+#: the network's hidden widths, and its training schedule
+HIDDEN = (256, 256)
+MLP_EPOCHS, MLP_LR, MLP_BATCH, MLP_CHECK = 3000, 1e-3, 64, 25
+
+
+def model_digest(model_path: str | Path) -> str:
+    """A digest of a model's config.json and weights: a pose map refuses a model that changed."""
+    p = Path(model_path)
+    h = hashlib.sha256()
+    for name in ("config.json", "weights.safetensors", "codes.safetensors"):
+        f = p / name
+        if f.is_file():
+            h.update(name.encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:20]
+
+
+def features(spec, angles_deg: np.ndarray, phenotype: np.ndarray) -> np.ndarray:
+    """(n, 9 B + P) features x of (P1)."""
+    from ..data.poses import pose_features
+
+    return np.concatenate([pose_features(spec, angles_deg), np.asarray(phenotype, dtype=np.float64)], axis=1)
+
+
+def ridge_solve(X: np.ndarray, Y: np.ndarray, alpha: float) -> np.ndarray:
+    """W minimising ||X W - Y||^2 + alpha ||W||^2 (X, Y centred): (X^T X + alpha I)^-1 X^T Y."""
+    G = X.T @ X
+    G[np.diag_indices_from(G)] += alpha
+    return np.linalg.solve(G, X.T @ Y)
+
+
+@dataclass
+class PoseMap:
+    """A fitted map (P1); ``arrays`` holds every number (see :meth:`save`)."""
+
+    kind: str
+    part: str
+    bands: list[str]
+    code_sizes: dict[str, int]
+    arrays: dict[str, np.ndarray]
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def spec(self):
+        from ..data.poses import part_spec
+
+        return part_spec(self.part)
+
+    def _standardise(self, angles_deg, phenotype) -> np.ndarray:
+        x = features(self.spec, np.atleast_2d(angles_deg), np.atleast_2d(phenotype))
+        return (x - self.arrays["x_mean"]) / self.arrays["x_std"]
+
+    def predict(self, angles_deg: np.ndarray, phenotype: np.ndarray) -> dict[str, np.ndarray]:
+        """Codes {band: (n, c)} of poses (n, D) (degrees) and phenotypes (n, P)."""
+        X = self._standardise(angles_deg, phenotype)
+        if self.kind == "ridge":
+            Zs = X @ self.arrays["W"] + self.arrays["b"]
+        else:
+            Zs = _mlp_forward(self.arrays, X)
+        Z = Zs * self.arrays["z_std"] + self.arrays["z_mean"]
+        out, s = {}, 0
+        for b in self.bands:
+            out[b] = Z[:, s:s + self.code_sizes[b]]
+            s += self.code_sizes[b]
+        return out
+
+    # ------------------------------------------------------------------ files
+    def save(self, folder: Path) -> None:
+        from ..io.files import write_json
+        from ..io.tensors import save_numpy
+
+        save_numpy(folder / TENSORS_NAME, self.arrays)
+        write_json(folder / JSON_NAME, {"format": FORMAT, "version": VERSION, "kind": self.kind, "part": self.part,
+                                        "bands": self.bands, "code_sizes": self.code_sizes, **self.meta})
+
+    @classmethod
+    def load(cls, folder: str | Path) -> "PoseMap":
+        from ..data.poses import PARTS
+        from ..io.files import read_json
+        from ..io.tensors import check_finite, read_tensors
+
+        folder = Path(folder)
+        if not folder.is_dir():
+            raise SpectralMeshError(f"{folder}: no such pose-map folder (write one with `spectralmesh pose fit`)")
+        jf = folder / JSON_NAME
+        doc = read_json(jf, "pose map")
+        if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+            raise SpectralMeshError(f"{jf}: not a pose map (format {doc.get('format') if isinstance(doc, dict) else None!r})")
+        if doc.get("version") != VERSION:
+            raise SpectralMeshError(f"{jf}: pose map version {doc.get('version')}, this code reads {VERSION}")
+        kind, part = doc.get("kind"), doc.get("part")
+        if kind not in KINDS or part not in PARTS:
+            raise SpectralMeshError(f"{jf}: kind {kind!r} / part {part!r} unknown")
+        bands, sizes = doc.get("bands"), doc.get("code_sizes")
+        if (not isinstance(bands, list) or not isinstance(sizes, dict) or set(bands) != set(sizes)
+                or not all(isinstance(v, int) and v > 0 for v in sizes.values())):
+            raise SpectralMeshError(f"{jf}: 'bands' and 'code_sizes' disagree")
+        need = ("x_mean", "x_std", "z_mean", "z_std") + (("W", "b") if kind == "ridge" else ())
+        arrays = read_tensors(folder / TENSORS_NAME, required=need)
+        check_finite(arrays, folder / TENSORS_NAME)
+        arrays = {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items()}
+        d, c = len(arrays["x_mean"]), sum(sizes.values())
+        if len(arrays["z_mean"]) != c or (kind == "ridge" and arrays["W"].shape != (d, c)):
+            raise SpectralMeshError(f"{folder / TENSORS_NAME}: array shapes disagree with {jf}")
+        meta = {k: v for k, v in doc.items() if k not in ("format", "version", "kind", "part", "bands", "code_sizes")}
+        return cls(kind, part, list(bands), {b: int(sizes[b]) for b in bands}, arrays, meta)
+
+    def load_model(self):
+        """The model this map was fitted into (its folder recorded at the fit, digest checked)."""
+        from .model import MeshModel
+
+        where = self.meta.get("model")
+        if not isinstance(where, str) or not Path(where).is_dir():
+            raise SpectralMeshError(f"{JSON_NAME}: the model it maps into ({where}) is not there any more")
+        if model_digest(where) != self.meta.get("model_digest"):
+            raise SpectralMeshError(f"{where}: this model changed since the pose map was fitted; fit it again")
+        model = MeshModel.load(where)
+        if model.code_sizes() != self.code_sizes:
+            raise SpectralMeshError(f"{where}: code sizes {model.code_sizes()} differ from the pose map's {self.code_sizes}")
+        return model
+
+
+def _mlp_forward(arrays: dict[str, np.ndarray], X: np.ndarray) -> np.ndarray:
+    h = X
+    n_layers = sum(1 for k in arrays if k.startswith("mlp/w"))
+    for i in range(n_layers):
+        h = h @ arrays[f"mlp/w{i}"] + arrays[f"mlp/b{i}"]
+        if i < n_layers - 1:
+            h = h / (1.0 + np.exp(-h))  # SiLU
+    return h
+
+
+def _fit_mlp(X: np.ndarray, Y: np.ndarray, Xv: np.ndarray, Yv: np.ndarray, seed: int,
+             epochs: int = MLP_EPOCHS, log=None) -> tuple[dict[str, np.ndarray], dict]:
+    import torch
+
+    g = torch.Generator().manual_seed(seed)
+    torch.manual_seed(seed)
+    sizes = (X.shape[1],) + HIDDEN + (Y.shape[1],)
+    layers = [torch.nn.Linear(a, b, dtype=torch.float64) for a, b in zip(sizes[:-1], sizes[1:])]
+    net = torch.nn.Sequential(*[m for lin in layers for m in (lin, torch.nn.SiLU())][:-1])
+    opt = torch.optim.Adam(net.parameters(), lr=MLP_LR, weight_decay=1e-5)
+    Xt, Yt = torch.from_numpy(X), torch.from_numpy(Y)
+    Xvt, Yvt = torch.from_numpy(Xv), torch.from_numpy(Yv)
+    best, best_state, best_epoch = np.inf, None, 0
+    n = len(X)
+    for ep in range(1, epochs + 1):
+        perm = torch.randperm(n, generator=g)
+        for s in range(0, n, MLP_BATCH):
+            i = perm[s:s + MLP_BATCH]
+            opt.zero_grad()
+            loss = torch.mean((net(Xt[i]) - Yt[i]) ** 2)
+            loss.backward()
+            opt.step()
+        if ep % MLP_CHECK == 0 or ep == epochs:
+            with torch.no_grad():
+                v = float(torch.mean((net(Xvt) - Yvt) ** 2))
+            if v < best:
+                best, best_epoch = v, ep
+                best_state = [(lin.weight.detach().numpy().T.copy(), lin.bias.detach().numpy().copy()) for lin in layers]
+            if log is not None and ep % (MLP_CHECK * 20) == 0:
+                log(f"mlp epoch {ep}: validation code MSE {v:.4f} (best {best:.4f} at {best_epoch})")
+    arrays = {}
+    for i, (w, b) in enumerate(best_state):
+        arrays[f"mlp/w{i}"], arrays[f"mlp/b{i}"] = w, b
+    return arrays, {"hidden": list(HIDDEN), "epochs": epochs, "best_epoch": best_epoch, "val_code_mse": best,
+                    "lr": MLP_LR, "batch": MLP_BATCH}
+
+
+@dataclass
+class PoseData:
+    """A model's splits of an anny set: factors, standardised features and the model's codes."""
+
+    names: dict[str, list[str]]
+    factors: dict[str, Any]  # split -> AnnyFactors
+    codes: dict[str, np.ndarray]  # split -> (n, sum c) codes in band order
+
+
+def pose_data(model, dataset: str | Path, splits=("train", "val", "test")) -> PoseData:
+    """The factors of the model's split meshes (from the data set's manifest) and the model's
+    codes of those meshes (read from the data set's files, aligned into the model frame)."""
+    from ..data.articulated import load_factors, read_manifest
+    from ..data.meshset import MeshSet
+
+    dataset = Path(dataset)
+    man = read_manifest(dataset)
+    factors = load_factors(dataset)
+    rows = {Path(m).stem: i for i, m in enumerate(man["meshes"])}
+    from ..prepared import split_names
+
+    names, fac, codes = {}, {}, {}
+    for s in splits:
+        nm = split_names(model.net.prepared_dir, s)
+        missing = [x for x in nm if x not in rows]
+        if missing:
+            raise SpectralMeshError(f"{dataset}/manifest.json: the model's {s} mesh {missing[0]!r} is not in this data set "
+                                    "(fit the pose map on the set the model was trained on)")
+        if not nm:
+            raise SpectralMeshError(f"{model.path}: its {s} split is empty")
+        idx = np.array([rows[x] for x in nm], dtype=np.int64)
+        ms = MeshSet.from_files([dataset / man["meshes"][i] for i in idx])
+        A, _ = model.align(ms.vertices, mode="rigid", labels=nm)
+        c = model.encode(A)
+        names[s], fac[s] = nm, factors.subset(idx)
+        codes[s] = np.concatenate([c[b] for b in model.bands], axis=1)
+    return PoseData(names, fac, codes)
+
+
+def fit_pose_map(model, data: PoseData, kind: str = "ridge", seed: int = 0, log=None) -> PoseMap:
+    """Fit (P1) on ``data``'s train split, choosing alpha (ridge) or the epoch (mlp) on val."""
+    if kind not in KINDS:
+        raise SpectralMeshError(f"--kind {kind}: choose from {', '.join(KINDS)}")
+    tr, va = data.factors["train"], data.factors["val"]
+    spec = tr.spec
+    X = features(spec, tr.pose_deg, tr.phenotype)
+    x_mean, x_std = X.mean(axis=0), X.std(axis=0)
+    x_std = np.where(x_std > 1e-12, x_std, 1.0)
+    Z = data.codes["train"]
+    z_mean, z_std = Z.mean(axis=0), Z.std(axis=0)
+    z_std = np.where(z_std > 1e-12, z_std, 1.0)
+    Xs, Zs = (X - x_mean) / x_std, (Z - z_mean) / z_std
+    Xv = (features(spec, va.pose_deg, va.phenotype) - x_mean) / x_std
+    Zv = (data.codes["val"] - z_mean) / z_std
+    arrays: dict[str, np.ndarray] = {"x_mean": x_mean, "x_std": x_std, "z_mean": z_mean, "z_std": z_std}
+    meta: dict[str, Any] = {"features": "vec(R_bone - I) of the posed bones (table order) then the phenotype",
+                            "n_features": int(X.shape[1]), "seed": seed,
+                            "splits": {s: len(v) for s, v in data.names.items()}}
+    if kind == "ridge":
+        xm = Xs.mean(axis=0)
+        scores = {}
+        for a in ALPHAS:
+            W = ridge_solve(Xs - xm, Zs, a)
+            scores[a] = float(np.mean(((Xv - xm) @ W - Zv) ** 2))
+        alpha = min(scores, key=scores.get)
+        W = ridge_solve(Xs - xm, Zs, alpha)
+        arrays["W"], arrays["b"] = W, -xm @ W
+        meta.update(alpha=alpha, val_code_mse={f"{a:g}": v for a, v in scores.items()})
+        if log:
+            log(f"ridge: alpha {alpha:g} (validation code MSE {scores[alpha]:.4f})")
+    else:
+        mlp, info = _fit_mlp(Xs, Zs, Xv, Zv, seed, log=log)
+        arrays.update(mlp)
+        meta["mlp"] = info
+    sizes = model.code_sizes()
+    return PoseMap(kind, spec.name, list(model.bands), {b: sizes[b] for b in model.bands}, arrays,
+                   {**meta, "model": str(Path(model.path).resolve()), "model_digest": model_digest(model.path)})
+
+
+def code_r2(pm: PoseMap, data: PoseData, split: str = "test") -> dict[str, float]:
+    """Per band, the share of the variance of the model's codes on ``split`` that the pose map
+    predicts: 1 - sum (z - z_hat)^2 / sum (z - mean_train z)^2 (how much of each band's code the
+    pose and phenotype explain)."""
+    f = data.factors[split]
+    pred = pm.predict(f.pose_deg, f.phenotype)
+    out, s = {}, 0
+    Ztr = data.codes["train"]
+    for b in pm.bands:
+        c = pm.code_sizes[b]
+        Z = data.codes[split][:, s:s + c]
+        mu = Ztr[:, s:s + c].mean(axis=0)
+        den = float(np.sum((Z - mu) ** 2))
+        out[b] = 1.0 - float(np.sum((Z - pred[b]) ** 2)) / den if den > 0 else float("nan")
+        s += c
+    return out
+
