@@ -96,3 +96,37 @@ def three_band(tmp_path_factory, tiny_models):
     train(prep, root / "m", preset="pca", device="cpu", progress=False, log=lambda s: None)
     return {"root": root, "prep": prep, "model": MeshModel.load(root / "m"), "A": load_aligned(prep, "train")[:2],
             "data": tiny_models["data"]}
+
+
+def _anny_missing() -> str | None:
+    try:
+        import anny  # noqa: F401
+    except ImportError:
+        return "anny not installed: pip install 'spectralmesh[anny]' (the test extras include it)"
+    return None
+
+
+requires_anny = pytest.mark.skipif(_anny_missing() is not None, reason=str(_anny_missing()))
+
+
+@pytest.fixture(scope="session")
+def anny_hands(tmp_path_factory):
+    """60 posed hands of ``data anny`` (seed 0), prepared (k = 40), the closed-form model on them
+    and its ridge pose map: what the articulated-shape tests work on (seconds; the anny rig
+    builds in about a second once its caches exist, two minutes the first time on a machine)."""
+    why = _anny_missing()
+    if why:
+        pytest.skip(why)
+    from spectralmesh.data.articulated import build_anny_dataset
+    from spectralmesh.prepare import prepare
+    from spectralmesh.train import train
+    from spectralmesh.workflows.pose import fit
+
+    root = tmp_path_factory.mktemp("anny_hands")
+    data = build_anny_dataset(root / "hands", part="hand", n=60, seed=0, progress=False)
+    prep = prepare(data, root / "prep", k=40, cache_dir=root / "cache", progress=False)
+    model = root / "model"
+    train(prep, model, preset="pca", device="cpu", progress=False, cache_dir=root / "cache", log=lambda s: None)
+    pose = root / "pose"
+    fit(model, pose, data=data, log=lambda s: None)
+    return {"root": root, "data": data, "prep": prep, "model": model, "pose": pose}

@@ -16,7 +16,8 @@ synthesis decodes through the same band decoders as a reconstruction:
   ``W = (X^T X + alpha I)^-1 X^T (Z - mean Z)``, with ``alpha`` the value of :data:`ALPHAS`
   with the lowest validation error of the standardised codes;
 * ``mlp``: a small network (two hidden layers of :data:`HIDDEN` units, SiLU), trained with Adam
-  on the standardised codes; the state with the lowest validation error is kept.
+  on the standardised codes for :data:`MLP_STEPS` steps of batch :data:`MLP_BATCH` whatever the
+  set's size; the state with the lowest validation error (checked about 120 times) is kept.
 
 Files (``--out``): ``pose_map.json`` (format, kind, part table, the model it maps into, features,
 alpha or the network's shape, the fit's scores) and ``pose_map.safetensors`` (every array);
@@ -42,7 +43,7 @@ KINDS = ("ridge", "mlp")
 ALPHAS = tuple(10.0 ** e for e in range(-4, 5))
 #: the network's hidden widths, and its training schedule
 HIDDEN = (256, 256)
-MLP_EPOCHS, MLP_LR, MLP_BATCH, MLP_CHECK = 3000, 1e-3, 64, 25
+MLP_STEPS, MLP_LR, MLP_BATCH, MLP_CHECKS = 12000, 1e-3, 64, 120
 
 
 def model_digest(model_path: str | Path) -> str:
@@ -173,9 +174,13 @@ def _mlp_forward(arrays: dict[str, np.ndarray], X: np.ndarray) -> np.ndarray:
 
 
 def _fit_mlp(X: np.ndarray, Y: np.ndarray, Xv: np.ndarray, Yv: np.ndarray, seed: int,
-             epochs: int = MLP_EPOCHS, log=None) -> tuple[dict[str, np.ndarray], dict]:
+             steps: int = MLP_STEPS, log=None) -> tuple[dict[str, np.ndarray], dict]:
+    import math
+
     import torch
 
+    epochs = max(1, round(steps / math.ceil(len(X) / MLP_BATCH)))
+    every = max(1, epochs // MLP_CHECKS)
     g = torch.Generator().manual_seed(seed)
     torch.manual_seed(seed)
     sizes = (X.shape[1],) + HIDDEN + (Y.shape[1],)
@@ -194,19 +199,19 @@ def _fit_mlp(X: np.ndarray, Y: np.ndarray, Xv: np.ndarray, Yv: np.ndarray, seed:
             loss = torch.mean((net(Xt[i]) - Yt[i]) ** 2)
             loss.backward()
             opt.step()
-        if ep % MLP_CHECK == 0 or ep == epochs:
+        if ep % every == 0 or ep == epochs:
             with torch.no_grad():
                 v = float(torch.mean((net(Xvt) - Yvt) ** 2))
             if v < best:
                 best, best_epoch = v, ep
                 best_state = [(lin.weight.detach().numpy().T.copy(), lin.bias.detach().numpy().copy()) for lin in layers]
-            if log is not None and ep % (MLP_CHECK * 20) == 0:
+            if log is not None and ep % (every * 20) == 0:
                 log(f"mlp epoch {ep}: validation code MSE {v:.4f} (best {best:.4f} at {best_epoch})")
     arrays = {}
     for i, (w, b) in enumerate(best_state):
         arrays[f"mlp/w{i}"], arrays[f"mlp/b{i}"] = w, b
-    return arrays, {"hidden": list(HIDDEN), "epochs": epochs, "best_epoch": best_epoch, "val_code_mse": best,
-                    "lr": MLP_LR, "batch": MLP_BATCH}
+    return arrays, {"hidden": list(HIDDEN), "steps": steps, "epochs": epochs, "best_epoch": best_epoch,
+                    "val_code_mse": best, "lr": MLP_LR, "batch": MLP_BATCH}
 
 
 @dataclass
@@ -248,7 +253,8 @@ def pose_data(model, dataset: str | Path, splits=("train", "val", "test")) -> Po
     return PoseData(names, fac, codes)
 
 
-def fit_pose_map(model, data: PoseData, kind: str = "ridge", seed: int = 0, log=None) -> PoseMap:
+def fit_pose_map(model, data: PoseData, kind: str = "ridge", seed: int = 0, log=None,
+                 mlp_steps: int = MLP_STEPS) -> PoseMap:
     """Fit (P1) on ``data``'s train split, choosing alpha (ridge) or the epoch (mlp) on val."""
     if kind not in KINDS:
         raise SpectralMeshError(f"--kind {kind}: choose from {', '.join(KINDS)}")
@@ -280,7 +286,7 @@ def fit_pose_map(model, data: PoseData, kind: str = "ridge", seed: int = 0, log=
         if log:
             log(f"ridge: alpha {alpha:g} (validation code MSE {scores[alpha]:.4f})")
     else:
-        mlp, info = _fit_mlp(Xs, Zs, Xv, Zv, seed, log=log)
+        mlp, info = _fit_mlp(Xs, Zs, Xv, Zv, seed, steps=mlp_steps, log=log)
         arrays.update(mlp)
         meta["mlp"] = info
     sizes = model.code_sizes()

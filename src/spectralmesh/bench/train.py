@@ -39,6 +39,8 @@ def add_arguments(p) -> None:
     p.add_argument("--n-val", type=int, default=8)
     p.add_argument("--precisions", default="fp32,bf16", help="comma list of fp32, bf16, fp16 (fp16: CUDA only)")
     p.add_argument("--no-allocator-tuning", action="store_true", help="skip the mallopt tuning of the trainer")
+    p.add_argument("--mesh", default="ict", choices=("ict", "hand", "body", "head"),
+                   help="the template trained on: ICT's head (default) or an anny part's (needs spectralmesh[anny])")
     p.add_argument("--beside", choices=("nothing", "busy"), default="nothing",
                    help="busy: time the steps alone and again beside a pure-Python busy loop (a child process)")
 
@@ -54,7 +56,12 @@ def _busy_process():
     return subprocess.Popen([sys.executable, "-c", BUSY_LOOP], stdin=subprocess.DEVNULL)
 
 
-def _template():
+def _template(mesh: str = "ict"):
+    if mesh != "ict":
+        from ..data.creases import part_detail
+
+        det = part_detail(mesh)
+        return det.template, det.faces, f"anny {mesh} template"
     try:
         from ..data.ict import load_template
 
@@ -104,7 +111,7 @@ def run(args) -> list[dict]:
     from ..train.presets import get_preset
 
     tuned = False if args.no_allocator_tuning else tune_allocator()
-    V, F, source = _template()
+    V, F, source = _template(args.mesh)
     N = len(V)
     paper, quick = get_preset("paper"), get_preset("quick")
     dev = resolve_device(args.device)

@@ -21,7 +21,7 @@ import importlib
 
 from .options import add_overwrite, add_threads
 
-BENCH_MODULES = ["io", "spectral", "dr", "dr_options", "train", "metrics", "render", "datagen", "studio", "prepare"]
+BENCH_MODULES = ["io", "spectral", "dr", "dr_options", "train", "metrics", "render", "datagen", "anny", "studio", "prepare"]
 
 
 def _available() -> dict[str, object]:

@@ -4,6 +4,10 @@ Binds 127.0.0.1 unless ``--host`` names another address (then a warning is print
 can reach the port can drive the model and write exports). Meshes are OBJ/PLY files registered
 to the model's template (vertex count and face table checked), or codes files (.json/.npz)
 written by ``spectralmesh encode`` or by the studio's own export.
+
+``--pose-map POSEMAP`` (a folder of ``spectralmesh pose fit``) adds the pose panel: joint and
+phenotype sliders whose moves synthesise the pose through the pose map. It names its model, so
+``--model`` may be left out; a ``--model`` that is another folder is refused (exit 2).
 """
 from __future__ import annotations
 
@@ -53,6 +57,21 @@ def read_inputs(paths, model) -> tuple[list[tuple[str, np.ndarray]], list[tuple[
     return meshes, codes
 
 
+def pose_model_dir(pose_map, pose_map_arg, model_arg) -> str:
+    """The model folder of ``studio --pose-map``: the pose map's own (``pose_map.json: model``);
+    a ``--model`` given beside it must be that folder once both paths are resolved (one line
+    naming both, else)."""
+    from ..errors import SpectralMeshError
+
+    where = pose_map.meta.get("model")
+    if not isinstance(where, str) or not where:
+        raise SpectralMeshError(f"--pose-map {pose_map_arg}: pose_map.json names no model")
+    if model_arg is not None and Path(model_arg).resolve() != Path(where).resolve():
+        raise SpectralMeshError(f"--model {model_arg}: the pose map {pose_map_arg} maps into the model {where}, "
+                                "not this one (pass that model, or leave --model out)")
+    return where
+
+
 def run(args: argparse.Namespace) -> int:
     import logging
     import sys
@@ -74,11 +93,24 @@ def run(args: argparse.Namespace) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
-    model = MeshModel.load(args.model)
+    pose_map, model_dir = None, args.model
+    if args.pose_map is not None:
+        from ..apps.pose import PoseMap
+
+        pose_map = PoseMap.load(args.pose_map)
+        model_dir = pose_model_dir(pose_map, args.pose_map, args.model)
+    elif args.model is None:
+        raise SpectralMeshError("studio: give --model (or --pose-map, whose model it opens)")
+    model = pose_map.load_model() if pose_map is not None else MeshModel.load(model_dir)
     meshes, codes = read_inputs(args.meshes, model)
-    print(f"spectralmesh studio: loading {args.model} ({model.n_vertices} vertices, bands "
+    print(f"spectralmesh studio: loading {model_dir} ({model.n_vertices} vertices, bands "
           f"{', '.join(model.bands)}, gamma {model.gamma})", flush=True)
-    state = StudioState(model, meshes, codes, out=out, overwrite=args.overwrite, seed=args.seed)
+    state = StudioState(model, meshes, codes, out=out, overwrite=args.overwrite, seed=args.seed, pose_map=pose_map)
+    if pose_map is not None:
+        spec = pose_map.spec
+        print(f"spectralmesh studio: pose panel from {args.pose_map} ({pose_map.kind} pose map of part {spec.name}: "
+              f"{len(spec.dofs)} joint angles in {len(spec.groups)} groups, {len(spec.phenotypes)} phenotype values)",
+              flush=True)
     for note in state.notes:
         print(f"spectralmesh studio: {note}", flush=True)
     studio = run_studio(state, host=args.host, port=args.port, heatmap=args.heatmap,
@@ -93,8 +125,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Start a local web app over a trained model: a 3D view of the current mesh (optional heat "
                     "map of the change), band sliders (paper 7.3), two-face blend (eq. 10) beside the vertex "
                     "lerp (eq. 11), detail transfer, and export of meshes (OBJ/PLY) and codes (JSON, read by "
-                    "`spectralmesh decode`). Open the printed address in a browser.")
-    p.add_argument("--model", required=True, help="trained model directory (spectralmesh train --out)")
+                    "`spectralmesh decode`); with --pose-map, a Pose panel of joint and phenotype sliders that "
+                    "synthesise the pose's mesh. Open the printed address in a browser.")
+    p.add_argument("--model", help="trained model directory (spectralmesh train --out); may be left out with "
+                                   "--pose-map (its model)")
+    p.add_argument("--pose-map", help="a pose map of the model (spectralmesh pose fit --out): adds a Pose panel, joint "
+                                      "and phenotype sliders that synthesise the pose's mesh")
     p.add_argument("meshes", nargs="*", metavar="MESH",
                    help="OBJ/PLY files registered to the model's template, or codes files (.json/.npz)")
     p.add_argument("--host", default="127.0.0.1",

@@ -126,9 +126,18 @@ class Rig:
                                                 rest_vertices=torch.from_numpy(np.ascontiguousarray(rest_vertices)))
         return V.numpy().copy()
 
-    def bone_frames(self, rest_poses: np.ndarray) -> dict[str, np.ndarray]:
-        """Heads (n, B, 3) and rest axes (n, B, 3, 3), columns x, y (along the bone), z."""
-        return {"heads": rest_poses[:, :, :3, 3], "axes": rest_poses[:, :, :3, :3]}
+    def posed_heads(self, rest_poses: np.ndarray, angles_deg: np.ndarray) -> np.ndarray:
+        """(n, B, 3) bone heads in the frame :meth:`skin` writes (the root at the origin, fixed):
+        anny's rest model lives in the whole body's frame, its skinning maps the root to identity."""
+        import torch
+
+        T = torch.from_numpy(self.local_transforms(angles_deg))
+        with torch.no_grad():
+            bt, _ = self.model.get_bone_transforms(T, torch.from_numpy(np.ascontiguousarray(rest_poses)),
+                                                   pose_parameterization="local-bone")
+        bt = bt.numpy()
+        heads = rest_poses[:, :, :3, 3]
+        return np.einsum("nbij,nbj->nbi", bt[:, :, :3, :3], heads) + bt[:, :, :3, 3]
 
 
 @functools.lru_cache(maxsize=3)

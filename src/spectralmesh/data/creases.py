@@ -3,11 +3,10 @@
 Every crease (:class:`~spectralmesh.data.poses.CreaseSpec`) is a scalar height field on the rest
 mesh of the part's template (the middle of every phenotype range), attached to vertex indices as
 the wrinkle families of :mod:`spectralmesh.data.detail` are. At the head ``c`` of its bone, with
-the bone's rest axis ``a`` (head to tail) and the flexion direction
-
-    p = sign_d (e_d x a) / |e_d x a|        (e_d: the rest-frame axis the driving dof turns about)
-
-(the way the bone's tail moves when the joint flexes; ``p`` reversed for an ``extend`` crease),
+the bone's axis ``a`` (from the head towards the skinning-weighted centroid of the vertices the
+bone carries) and the flexion direction ``p``: the summed displacement of the template's vertices,
+perpendicular to ``a``, when the driving degree of freedom turns by +10 degrees from rest, normalised (measured on the rig itself, so no
+convention of the rig's frames can flip it; ``p`` reversed for an ``extend`` crease),
 a vertex x with template normal n gets the profile
 
     g(x) = -W(((x - c) . a - offset)^2 / sigma^2) cos(2 pi ((x - c) . a - offset) / L)
@@ -33,12 +32,14 @@ import functools
 import numpy as np
 
 from .detail import BandNoise, batched_vertex_normals, smoothstep, window
-from .poses import AXES, CreaseSpec, PartSpec
+from .poses import CreaseSpec, PartSpec
 
 #: side factor smoothstep((n . p - SIDE_LO) / SIDE_WIDTH) of (C1)
 SIDE_LO, SIDE_WIDTH = 0.2, 0.5
 #: membership factor smoothstep((w_bone + w_parent - MEMBER_LO) / MEMBER_WIDTH) of (C1)
 MEMBER_LO, MEMBER_WIDTH = 0.3, 0.4
+#: the angle (degrees) by which a driving dof is turned to measure its flexion direction p
+FLEX_PROBE_DEG = 10.0
 #: the pore field's peak wavelength in median edge lengths of the template (ICT's 7 mm is 2.5 face edges)
 PORE_EDGES = 2.5
 
@@ -58,8 +59,10 @@ def median_edge(V: np.ndarray, F: np.ndarray) -> float:
 class CreaseLayout:
     """The profiles (C1) of a part's creases on its template, and the heights (C2) of meshes."""
 
-    def __init__(self, spec: PartSpec, V: np.ndarray, F: np.ndarray, rest_poses: np.ndarray,
-                 bones: list[str], parents: np.ndarray, weights: np.ndarray):
+    def __init__(self, spec: PartSpec, V: np.ndarray, F: np.ndarray, heads: np.ndarray,
+                 bones: list[str], parents: np.ndarray, weights: np.ndarray, flexed: dict[str, np.ndarray]):
+        """``V`` the template at rest and ``heads`` (B, 3) its bone heads, ``flexed[dof]`` the
+        template with that degree of freedom at +10 degrees, all in one frame."""
         self.spec = spec
         normals = batched_vertex_normals(V, F)
         self.support: list[np.ndarray] = []
@@ -67,10 +70,11 @@ class CreaseLayout:
         self.geometry: dict[str, dict] = {}
         for cr in spec.creases:
             j = bones.index(cr.bone)
-            dof = spec.dof(cr.dof)
-            head, axes = rest_poses[j, :3, 3], rest_poses[j, :3, :3]
-            a = axes[:, 1] / np.linalg.norm(axes[:, 1])
-            p = dof.sign * np.cross(axes[:, AXES[dof.axis]], a)
+            head = heads[j]
+            a = weights[:, j] @ (V - head)  # towards the skin the bone carries (skinning-weighted)
+            a /= np.linalg.norm(a)
+            d = (flexed[cr.dof] - V).sum(axis=0)  # where the skin the joint moves goes
+            p = d - (d @ a) * a
             p /= np.linalg.norm(p)
             if cr.side == "extend":
                 p = -p
@@ -113,9 +117,16 @@ class PartDetail:
         spec = r.spec
         mid = np.array([[(lo + hi) / 2 for _, lo, hi in spec.phenotypes]])
         V, poses = r.rest(mid)
-        self.template = V[0]
+        rest = np.zeros((1, len(spec.dofs)))
+        self.template = r.skin(V, poses, rest)[0]  # the rest pose in the written meshes' frame (anny's)
         self.faces = r.faces
-        self.creases = CreaseLayout(spec, V[0], r.faces, poses[0], r.bones, r.parents, r.weights)
+        drives = sorted({c.dof for c in spec.creases})
+        angles = np.zeros((len(drives), len(spec.dofs)))
+        for i, name in enumerate(drives):
+            angles[i, spec.dof_names.index(name)] = FLEX_PROBE_DEG
+        bent = r.skin(np.repeat(V, len(drives), axis=0), np.repeat(poses, len(drives), axis=0), angles)
+        self.creases = CreaseLayout(spec, self.template, r.faces, r.posed_heads(poses, rest)[0], r.bones, r.parents,
+                                    r.weights, dict(zip(drives, bent)))
         self.pore_wavelength = PORE_EDGES * median_edge(V[0], r.faces)
         self.pores = BandNoise(V[0], r.faces, self.pore_wavelength)
 

@@ -237,7 +237,7 @@ def axis_rotations(axis: int, angle_rad: np.ndarray) -> np.ndarray:
     a = np.asarray(angle_rad, dtype=np.float64)
     c, s = np.cos(a), np.sin(a)
     R = np.zeros((len(a), 3, 3))
-    i, j = [k for k in range(3) if k != axis]
+    i, j = (axis + 1) % 3, (axis + 2) % 3  # cyclic: the plane turned right-handedly about the axis
     R[:, axis, axis] = 1.0
     R[:, i, i] = c
     R[:, j, j] = c

@@ -16,7 +16,12 @@ d = T - T0 the true pose-driven crease change,
     crease share = sum_b <X_b - T0_b, d_b> / sum_b ||d_b||^2                           (P2)
 
 the share of the true crease change that X reproduces, along it. Controls: X = T gives 1, X = T0
-gives 0 exactly (tests/eval/test_pose.py).
+gives 0 exactly (tests/eval/test_pose_scores.py). X - T0 also holds X's shape error, which the
+projection does not remove: where that error is large beside the creases (a few mm against
+tenths of a mm) it can land along d too, so (P2) is also reported on the model's highest band
+alone (``crease_share_high``: the same ratio of the band components of eq. 5, H(X - T0) and H d,
+whose smooth part of the shape error is gone), and the floor's share (a mesh with no creases at
+all, so ~0 up to that error) says how large the contamination is.
 """
 from __future__ import annotations
 
@@ -32,6 +37,11 @@ def crease_share(X: np.ndarray, T0: np.ndarray, T: np.ndarray) -> float:
     if den <= 0:
         return float("nan")
     return float(np.einsum("bi,bi->", (X - T0).reshape(len(X), -1), d)) / den
+
+
+def highest_band(model) -> str:
+    """The name of the model's band of the highest eigenvectors (the one that starts last)."""
+    return max(model.pipeline.bands, key=lambda b: b.k_start).name
 
 
 def to_frame(frame, pose, X: np.ndarray) -> np.ndarray:
@@ -61,9 +71,13 @@ def score_pose_map(pm, model, data, split: str = "test") -> dict:
     floor, _ = fr.align(floor_in, mode="rigid")
     keys = ("l1_x1e3", "dame_x1e2", "dihedral_x1e2")
     out = {"split": split, "n": int(f.n), "kind": pm.kind}
+    top = highest_band(model)
+    H = {k: model.pipeline.split(v)[top] for k, v in (("T", T), ("T0", T0))}
     for name, X in (("synthesis", S), ("ceiling", C), ("floor", floor)):
         sc = score_reconstructions(X, T, model.faces)
-        out[name] = {**{k: sc[k] for k in keys}, "crease_share": crease_share(X, T0, T)}
+        out[name] = {**{k: sc[k] for k in keys}, "crease_share": crease_share(X, T0, T),
+                     "crease_share_high": crease_share(model.pipeline.split(X)[top], H["T0"], H["T"])}
     out["controls"] = {"truth": crease_share(T, T0, T), "no_crease": crease_share(T0, T0, T)}
+    out["high_band"] = top
     out["code_r2"] = code_r2(pm, data, split)
     return out

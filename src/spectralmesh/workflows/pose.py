@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import SpectralMeshError
 
 SCORE_KEYS = (("l1_x1e3", "L1 x1e-3"), ("dame_x1e2", "DAME* x1e-2"), ("dihedral_x1e2", "|Δθ| x1e-2"),
-              ("crease_share", "crease share"))
+              ("crease_share", "crease share"), ("crease_share_high", "(high band)"))
 
 
 def dataset_of(model, data: str | Path | None) -> Path:

@@ -5,6 +5,11 @@ with orbit/zoom, optionally as a heat map of the per-vertex change from the star
 colour bar (cube units or the data's units), and a panel with
 
 * a mesh picker (files given, the model's training/test meshes, samples from the model);
+* with ``--pose-map``, a pose panel: a folder per joint group (wrist, thumb, index, ... for a
+  hand) with a slider per degree of freedom (degrees over its drawn range, starting at the rig's
+  rest pose), a slider per phenotype and a "Rest pose" button; a move sets every band's code to
+  the pose map's prediction and shows its decode (:meth:`StudioState.set_pose`), and the heat
+  map then shows the change from the synthesised rest pose of the same phenotype;
 * per band, sliders over the band's main code directions (in standard deviations of the
   training codes) with "resample" and "reset" -- multi-frequency editing (paper 7.3): the low
   band moves the overall shape, the high band the fine detail; the header states the
@@ -42,6 +47,7 @@ LOOPBACK = ("127.0.0.1", "localhost", "::1")
 MESH_COLOR = (186, 196, 214)
 LERP_COLOR = (214, 190, 160)
 STEP = 0.01  # slider step (std / weight units)
+POSE_STEP = 0.5  # pose slider step (degrees)
 
 
 def is_loopback(host: str) -> bool:
@@ -103,12 +109,13 @@ def mesh_glb(V: np.ndarray, F: np.ndarray, colors: np.ndarray) -> bytes:
                      struct.pack("<II", len(binary), 0x004E4942), binary])
 
 
-def colorbar_html(vmax: float, units: str) -> str:
+def colorbar_html(vmax: float, units: str, reference: str = "the start mesh") -> str:
     from ..render.colormap import scalar_colors
 
     stops = scalar_colors(np.linspace(0.0, 1.0, 9), 0.0, 1.0)
     css = ", ".join(f"rgb({int(r * 255)},{int(g * 255)},{int(b * 255)})" for r, g, b in stops)
-    return (f'<div style="font-size:0.75em;margin:2px 0">change from the start mesh ({html.escape(units)})</div>'
+    return (f'<div style="font-size:0.75em;margin:2px 0">change from {html.escape(reference)} '
+            f'({html.escape(units)})</div>'
             f'<div style="height:10px;border-radius:2px;background:linear-gradient(to right,{css})"></div>'
             f'<div style="display:flex;justify-content:space-between;font-size:0.75em">'
             f"<span>0</span><span>{vmax:.3g} (99th percentile)</span></div>")
@@ -163,6 +170,8 @@ class Studio:
         gui.set_panel_label("spectralmesh studio")
 
         V0 = st.render().vertices.astype(np.float32)
+        if st.pose is not None:  # an anny part (a hand, a body): the view framed on it, not on a head
+            self._frame(V0)
         # smooth shading (three.js vertex normals); no shadows: software WebGL draws much faster
         self.mesh = srv.scene.add_mesh_simple("/studio/mesh", V0, self._faces32, color=MESH_COLOR,
                                               flat_shading=False, side="double", visible=not self._heat_on,
@@ -202,6 +211,7 @@ class Studio:
         self._on(self.sample_btn, "sample", lambda v: self._new_sample(), resync=True)
         self._on(self.heat_box, "heat map", self._set_heat)
         self._on(self.units, "units", self._set_units)
+        self._build_pose()
 
         self.sliders: dict[str, list[Any]] = {}
         roles = {st.low_band: "overall shape", st.high_band: "fine detail", **{m: "middle frequencies" for m in st.mid_weights}}
@@ -262,6 +272,57 @@ class Studio:
         self._on(self.export_codes_btn, "export codes",
                  lambda v: self._exported(st.export_codes(self.export_name.value or None)), render=False)
 
+    def _frame(self, V: np.ndarray) -> None:
+        """Point the initial camera at the mesh ``V`` (model frame): the heads' view direction, the
+        bounding sphere filling the height of the view, the mesh left of the control panel."""
+        cam = self.server.initial_camera
+        lo, hi = V.min(axis=0).astype(np.float64), V.max(axis=0).astype(np.float64)
+        c = (lo + hi) / 2
+        r = max(float(np.linalg.norm(V - c, axis=1).max()), 1e-6)
+        centre = np.array([c[0], -c[2], c[1]])  # the model frame under /studio's +90 degree turn about x
+        d = np.array([1.0, -3.15, 0.45])
+        d /= np.linalg.norm(d)
+        dist = 1.2 * r / np.sin(cam.fov / 2)
+        right = np.cross(-d, (0.0, 0.0, 1.0))
+        right /= np.linalg.norm(right)
+        look = centre + 0.12 * dist * right
+        cam.look_at = tuple(float(x) for x in look)
+        cam.position = tuple(float(x) for x in look + dist * d)
+
+    def _build_pose(self) -> None:
+        """The pose panel (``--pose-map``): a folder per joint group, a slider per degree of freedom
+        and per phenotype, and the rest-pose button; nothing without a pose map."""
+        st, gui = self.state, self.server.gui
+        self.pose_sliders: dict[str, Any] = {}
+        self.phenotype_sliders: dict[str, Any] = {}
+        self.rest_btn = None
+        if st.pose is None:
+            return
+        pm, spec, vals = st.pose.map, st.pose.spec, st.pose.values()
+        with gui.add_folder("Pose"):
+            gui.add_markdown(f"{html.escape(pm.kind)} pose map of part {html.escape(spec.name)} (section 8): a move "
+                             "sets every band's code to the map's prediction; the heat map shows the change from "
+                             "the rest pose of the same phenotype")
+            for g in spec.groups:
+                with gui.add_folder(g):
+                    for d in spec.dofs:
+                        if d.group != g:
+                            continue
+                        bone = d.bone[:-2] if d.bone.endswith((".R", ".L")) else d.bone  # the group names the side
+                        s = gui.add_slider(f"{bone} {d.motion} (°)", min=d.lo, max=d.hi, step=POSE_STEP,
+                                           initial_value=vals[d.name],
+                                           hint=f"{d.name}: degrees in [{d.lo:g}, {d.hi:g}], 0 = the rig's rest pose")
+                        self._on(s, f"pose {d.name}", lambda v, n=d.name: st.set_pose(n, v), resync="pose")
+                        self.pose_sliders[d.name] = s
+            with gui.add_folder("phenotype", expand_by_default=False):
+                for name, lo, hi in spec.phenotypes:
+                    s = gui.add_slider(name, min=lo, max=hi, step=STEP, initial_value=vals[name],
+                                       hint=f"anny phenotype {name} in [{lo:g}, {hi:g}]")
+                    self._on(s, f"phenotype {name}", lambda v, n=name: st.set_phenotype(n, v), resync="pose")
+                    self.phenotype_sliders[name] = s
+            self.rest_btn = gui.add_button("Rest pose")
+        self._on(self.rest_btn, "rest pose", lambda v: st.reset_pose(), resync=True)
+
     # ------------------------------------------------------------------ callbacks
     def _on(self, handle, what: str, action: Callable[[Any], Any], resync: bool | str = False,
             render: bool = True) -> None:
@@ -275,8 +336,8 @@ class Studio:
                 if not ok:
                     self._resync()  # put the widget back to the state's value
                     return
-                if resync:
-                    self._resync(only_sliders=resync == "sliders")
+                if resync:  # "sliders": the band sliders only; "pose": all but the pose panel's sliders
+                    self._resync(only_sliders=resync == "sliders", pose_sliders=resync != "pose")
                 if render:
                     self.request()
             except Exception as e:  # a bug or an unexpected value: log one line, keep serving
@@ -348,8 +409,10 @@ class Studio:
         self.export_note.content = f"wrote `{html.escape(str(path))}`"
         return True
 
-    def _resync(self, only_sliders: bool = False) -> None:
-        """Widgets <- state (programmatic updates; our callbacks ignore them)."""
+    def _resync(self, only_sliders: bool = False, pose_sliders: bool = True) -> None:
+        """Widgets <- state (programmatic updates; our callbacks ignore them). ``pose_sliders``
+        False leaves the pose panel's sliders alone (a drag's own slider is not pulled back to a
+        value it already left)."""
         st = self.state
         with st.lock:
             for b, handles in self.sliders.items():
@@ -368,6 +431,10 @@ class Studio:
             self.lerp_box.value = self._lerp_on
             self.delta.value = round(self._delta, 2)
             self.units.value = self._units
+            if st.pose is not None and pose_sliders:
+                vals = st.pose.values()
+                for n, h in (*self.pose_sliders.items(), *self.phenotype_sliders.items()):
+                    h.value = vals[n]
 
     # ------------------------------------------------------------------ rendering
     def request(self) -> None:
@@ -391,7 +458,8 @@ class Studio:
         with st.lock:
             d = st.render()
             heat_on, units, lerp_on = self._heat_on, self._units, self._lerp_on
-            change = np.linalg.norm(d.vertices - st.start, axis=1) if heat_on else None
+            ref, ref_label = st.heat_reference() if heat_on else (None, "")
+            change = np.linalg.norm(d.vertices - ref, axis=1) if heat_on else None
             lerp = st.vertex_lerp(self._delta) if lerp_on else None
         t1 = time.perf_counter()
         V32 = d.vertices.astype(np.float32)
@@ -403,7 +471,7 @@ class Studio:
             self.heat.glb_data = mesh_glb(V32, self._faces32, scalar_colors(vals, 0.0, vmax))
             self.heat.visible = True
             self.mesh.visible = False
-            self.colorbar.content = colorbar_html(vmax, units)
+            self.colorbar.content = colorbar_html(vmax, units, ref_label)
         else:
             self.mesh.vertices = V32
             self.mesh.visible = True

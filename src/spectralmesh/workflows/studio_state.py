@@ -17,7 +17,14 @@ drawn from the model) and the *current* per-band latent codes. Every user action
   P_delta = P_A + delta (P_B - P_A), for comparison;
 * :meth:`~StudioState.transfer`: A's low band with B's high band (eq. 10 at alpha = 1, beta = 0);
 * :meth:`~StudioState.export_mesh` (OBJ/PLY in the input's units and pose) and
-  :meth:`~StudioState.export_codes` (JSON in the format ``spectralmesh decode`` reads).
+  :meth:`~StudioState.export_codes` (JSON in the format ``spectralmesh decode`` reads);
+* with a pose map (:class:`~spectralmesh.apps.pose.PoseMap`, ``studio --pose-map``, the paper's
+  section 8): :meth:`~StudioState.set_pose` (one joint angle, degrees),
+  :meth:`~StudioState.set_phenotype` and :meth:`~StudioState.reset_pose` set the current codes
+  of every band to the pose map's prediction z = f(x(pose, phenotype)) (P1) and make that
+  synthesis (library mesh ``pose``) the start mesh; the heat map then compares with the
+  synthesised rest pose of the same phenotype (:meth:`~StudioState.heat_reference`), so a bent
+  finger shows the finger and its creases moving.
 
 How far one band's edit stays in its band depends on the Conditioning Factor gamma (paper
 section 5): each decoder sees the other bands' codes scaled by gamma at inference, so at
@@ -64,6 +71,10 @@ SLIDER_RANGE = 3.0
 N_DIRECTIONS = 6
 #: meshes of each prepared split offered in the picker
 MAX_LISTED = 50
+#: library id of the pose panel's synthesis (studio --pose-map)
+POSE_ID = "pose"
+#: slack on a pose or phenotype value at the ends of its range (a page slider's float steps)
+POSE_SLACK = 1e-9
 #: training meshes encoded for the principal directions when the model has no code statistics
 MAX_PCA = 200
 MESH_FORMATS = ("ply", "obj")
@@ -154,7 +165,7 @@ class MeshEntry:
 
     id: str
     label: str
-    kind: str  # "input", "codes", "train", "test", "sample"
+    kind: str  # "input", "codes", "train", "test", "sample", "pose"
     geometry: np.ndarray | None = None  # model frame (N,3): the mesh itself (None: decoded)
     pose: Any = None
     codes: dict[str, np.ndarray] | None = None  # {band: (d,)}
@@ -236,6 +247,40 @@ class Decoded:
 
 
 
+class PosePanel:
+    """The pose panel's values over a :class:`~spectralmesh.apps.pose.PoseMap` of the studio's model.
+
+    ``angles`` (D,) degrees in the part's table order (:attr:`PartSpec.dofs`), starting at the
+    rig's rest pose :attr:`rest` (0 degrees, or ``lo`` for a range without 0); ``phenotype`` (P,)
+    starting at the middle of each drawn range (as a pose file that leaves it out). The rest
+    pose's decode is kept for the latest phenotype (:attr:`rest_mesh`, set by the state)."""
+
+    def __init__(self, pose_map, model):
+        sizes = model.code_sizes()
+        if set(pose_map.bands) != set(model.bands) or any(pose_map.code_sizes[b] != sizes[b] for b in model.bands):
+            raise SpectralMeshError(f"pose map of codes {pose_map.code_sizes} does not fit the model's {sizes}")
+        self.map = pose_map
+        self.spec = pose_map.spec
+        self.bands = list(model.bands)
+        self.rest = np.array([0.0 if d.lo <= 0.0 <= d.hi else d.lo for d in self.spec.dofs])
+        self.angles = self.rest.copy()
+        self.phenotype = np.array([(lo + hi) / 2 for _, lo, hi in self.spec.phenotypes], dtype=np.float64)
+        self.rest_key: bytes | None = None
+        self.rest_mesh: np.ndarray | None = None
+
+    def codes(self, angles: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """{band: (c,)} = the pose map's prediction at ``angles`` (default the current) and the phenotype."""
+        a = self.angles if angles is None else angles
+        z = self.map.predict(np.asarray(a, np.float64)[None], self.phenotype[None])
+        return {b: np.asarray(z[b][0], np.float64).copy() for b in self.bands}
+
+    def values(self) -> dict[str, float]:
+        """Every slider's value: joint name -> degrees, then phenotype name -> value."""
+        out = {n: float(a) for n, a in zip(self.spec.dof_names, self.angles)}
+        out.update({n: float(v) for n, v in zip(self.spec.phenotype_names, self.phenotype)})
+        return out
+
+
 def _band_action(fn):
     """A state method whose first argument is a band name from the page: under the lock the name is
     checked (an unknown one is logged and ignored: False), then ``fn(self, band, ...)`` runs; the
@@ -259,14 +304,16 @@ class StudioState:
     command line; ``codes_inputs``: (name, {band: (d,)}) from codes files. ``prepared``: the
     prepared directory for the training/test meshes ("auto": the one recorded in the model;
     None: none). ``out``: export folder; ``overwrite``: reuse an export name instead of adding
-    ``_2``, ``_3``, ...
+    ``_2``, ``_3``, ... ``pose_map``: a :class:`~spectralmesh.apps.pose.PoseMap` into this model
+    (its bands and code sizes checked): adds the pose panel (:class:`PosePanel`, :attr:`pose`) and
+    its synthesis as the library mesh ``pose``, the studio's first mesh (the rest pose).
     """
 
     def __init__(self, model, inputs: Sequence[tuple[str, np.ndarray]] = (),
                  codes_inputs: Sequence[tuple[str, dict[str, np.ndarray]]] = (),
                  prepared: str | Path | None = "auto", out: str | Path = "studio_exports",
                  overwrite: bool = False, seed: int = 0, n_directions: int = N_DIRECTIONS,
-                 max_listed: int = MAX_LISTED):
+                 max_listed: int = MAX_LISTED, pose_map=None):
         from ..features import cuts_of
 
         self.model = model
@@ -314,6 +361,12 @@ class StudioState:
         self.mid_weights = {b: 0.0 for b in self._freq[1:-1]}
         self.base_id = ids[0]
         self.codes: dict[str, np.ndarray] = {}
+        self.pose: PosePanel | None = None
+        if pose_map is not None:
+            self.pose = PosePanel(pose_map, model)
+            self._add(MeshEntry(POSE_ID, "pose synthesis", "pose", codes=self.pose.codes()))
+            self.blend_a, self.blend_b = POSE_ID, ids[0]
+            ids = [POSE_ID]
         self._select(ids[0])
 
     # ------------------------------------------------------------------ setup
@@ -455,6 +508,20 @@ class StudioState:
     def start(self) -> np.ndarray:
         return self._entry_start(self.library[self.base_id])
 
+    def heat_reference(self) -> tuple[np.ndarray, str]:
+        """(the mesh the heat map compares the current one with (N,3), what it is): the start mesh,
+        or, while the start is the pose synthesis, the synthesised rest pose of the same phenotype
+        (the pose map's prediction at :attr:`PosePanel.rest`, decoded in float64)."""
+        with self.lock:
+            p = self.pose
+            if p is None or self.base_id != POSE_ID:
+                return self.start, "the start mesh"
+            key = p.phenotype.tobytes()
+            if p.rest_key != key or p.rest_mesh is None:
+                p.rest_mesh = self._decode(p.codes(p.rest), keep=False, exact=True).vertices
+                p.rest_key = key
+            return p.rest_mesh, "the rest pose (same phenotype)"
+
     # ------------------------------------------------------------------ facts for the page
     def mesh_ids(self) -> list[str]:
         return list(self.library)
@@ -520,6 +587,70 @@ class StudioState:
                 self._select(mid)
                 self._blend_from(mid)
             return mid
+
+    # ------------------------------------------------------------------ pose panel (studio --pose-map)
+    def _pose_value(self, name: Any, value: Any, what: str) -> tuple[int, float] | None:
+        """(index, value) of a pose-panel slider from the page, or None (logged): ``what`` is
+        "pose joint" (a name of the part's table, degrees) or "phenotype"; the name must be known,
+        the value a finite number inside its drawn range (to :data:`POSE_SLACK`, then clipped)."""
+        if self.pose is None:
+            reject(what, name, "no pose map (start the studio with --pose-map)")
+            return None
+        spec = self.pose.spec
+        if what == "pose joint":
+            names, ranges = spec.dof_names, [(d.lo, d.hi) for d in spec.dofs]
+        else:
+            names, ranges = spec.phenotype_names, [(lo, hi) for _, lo, hi in spec.phenotypes]
+        n = _check_choice(name, list(names), what)
+        if n is None:
+            return None
+        k = names.index(n)
+        lo, hi = ranges[k]
+        v = _check_number(value, lo - POSE_SLACK, hi + POSE_SLACK,
+                          f"{n} angle" if what == "pose joint" else f"phenotype {n}")
+        if v is None:
+            return None
+        return k, min(max(v, lo), hi)
+
+    def _pose_changed(self) -> None:
+        """The pose synthesis becomes the start mesh and the blend's A; every band's current code
+        is the pose map's prediction (band edits start again from it)."""
+        entry = self.library[POSE_ID]
+        entry.codes = self.pose.codes()
+        entry.start = None  # decoded when something asks for it
+        self.base_id = POSE_ID
+        self.codes = {b: v.copy() for b, v in entry.codes.items()}
+        self._blend_from(POSE_ID)
+
+    def set_pose(self, dof: Any, value: Any) -> bool:
+        """Set one joint angle (``dof`` a name of the part's table, e.g. ``finger2-1.R:flex``; degrees
+        inside its drawn range) and synthesise: the current codes become the pose map's prediction."""
+        with self.lock:
+            got = self._pose_value(dof, value, "pose joint")
+            if got is None:
+                return False
+            self.pose.angles[got[0]] = got[1]
+            self._pose_changed()
+            return True
+
+    def set_phenotype(self, name: Any, value: Any) -> bool:
+        """Set one phenotype value (inside its drawn range) and synthesise the current pose with it."""
+        with self.lock:
+            got = self._pose_value(name, value, "phenotype")
+            if got is None:
+                return False
+            self.pose.phenotype[got[0]] = got[1]
+            self._pose_changed()
+            return True
+
+    def reset_pose(self) -> bool:
+        """Every joint back to the rest pose (the phenotype kept) and synthesise it."""
+        with self.lock:
+            if self.pose is None:
+                return reject("rest pose", None, "no pose map (start the studio with --pose-map)")
+            self.pose.angles = self.pose.rest.copy()
+            self._pose_changed()
+            return True
 
     @_band_action
     def set_slider(self, b: str, index: Any, value: Any) -> bool:
