@@ -9,7 +9,8 @@ checked like every other studio value; the rest-pose button; ``--model`` beside 
 must be the pose map's model. The page itself: over viser's websocket protocol, and in headless
 Chromium (skipped like tests/workflows/test_studio_browser.py without Chromium or playwright;
 ``SPECTRALMESH_STUDIO_POSE_SCREENSHOT=path.png`` keeps a screenshot of the bent finger with its
-heat map, a picture for the docs).
+heat map, a picture for the docs; ``SPECTRALMESH_STUDIO_POSE_MAP=POSEMAP`` runs that test on another
+hand pose map, e.g. one of a larger set, whose model folder is still there).
 """
 from __future__ import annotations
 
@@ -335,13 +336,34 @@ def _changed(a: np.ndarray, b: np.ndarray) -> bool:
     return float((np.abs(a - b).sum(axis=2) > 24).mean()) > 0.002
 
 
+@pytest.fixture()
+def page_studio(request, tmp_path):
+    """The studio (heat map on) on the module's pose map, or on ``$SPECTRALMESH_STUDIO_POSE_MAP``."""
+    pytest.importorskip("viser")
+    from spectralmesh.apps.pose import PoseMap
+    from spectralmesh.workflows.studio import Studio
+    from spectralmesh.workflows.studio_state import StudioState
+
+    other = os.environ.get("SPECTRALMESH_STUDIO_POSE_MAP")
+    if other:
+        pm = PoseMap.load(other)
+        model = pm.load_model()
+    else:
+        hands = request.getfixturevalue("hands")
+        pm, model = hands["pm"], hands["model"]
+    s = Studio(StudioState(model, out=tmp_path / "exports", pose_map=pm), port=0, heatmap=True)
+    yield s
+    s.stop()
+
+
 @pytest.mark.skipif(_browser_missing() is not None, reason=str(_browser_missing()))
-def test_finger_slider_in_headless_chromium(studio, hands):
+def test_finger_slider_in_headless_chromium(page_studio):
     """Headless Chromium: the pose panel is on the page, End on the index finger's flexion slider
     bends the finger (the server decodes the pose map's codes and pushes them; the view changes)."""
     from playwright.sync_api import sync_playwright
 
-    st, spec = studio.state, hands["pm"].spec
+    studio = page_studio
+    st, spec, pm = studio.state, studio.state.pose.spec, studio.state.pose.map
     k = spec.dof_names.index(FINGER_DOF)
     rest_mesh = st.current.copy()
     with sync_playwright() as p:
@@ -367,7 +389,7 @@ def test_finger_slider_in_headless_chromium(studio, hands):
             page.keyboard.press("End")  # the slider's maximum: 90 degrees
             _wait(lambda: st.pose.angles[k] == spec.dof(FINGER_DOF).hi and studio.pushed_serial > serial
                   and studio.pushed_serial >= st.last.serial, 30, "the decode of the bent finger")
-            want = hands["pm"].predict(st.pose.angles[None], st.pose.phenotype[None])
+            want = pm.predict(st.pose.angles[None], st.pose.phenotype[None])
             for b in st.bands:
                 np.testing.assert_array_equal(st.decoded_codes[b], want[b][0])
             moved = np.linalg.norm(st.last.vertices - rest_mesh, axis=1)
