@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test setup bench bench-quick clean
+.PHONY: demo demo-hand test setup bench bench-quick clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -17,6 +17,15 @@ setup: $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/spectralmesh demo --out runs/demo
+
+# shapes that bend (docs/data_anny.md): 1,000 posed hands, their closed-form model, a pose map, the report
+demo-hand: $(STAMP)
+	$(BIN)/spectralmesh data anny --part hand --n 1000 --seed 0 --quiet --overwrite --out runs/demo_hand/data
+	$(BIN)/spectralmesh prepare runs/demo_hand/data --k auto --quiet --overwrite --out runs/demo_hand/prep
+	$(BIN)/spectralmesh train runs/demo_hand/prep --preset pca --overwrite --out runs/demo_hand/model
+	$(BIN)/spectralmesh pose fit --model runs/demo_hand/model --overwrite --out runs/demo_hand/pose
+	$(BIN)/spectralmesh evaluate runs/demo_hand/data --preset pca --variants spectral_pca,pca64 --k 135 --quiet --overwrite --out runs/demo_hand/eval
+	@echo "report: runs/demo_hand/eval/report.md; studio: $(BIN)/spectralmesh studio --pose-map runs/demo_hand/pose"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q tests

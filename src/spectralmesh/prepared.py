@@ -77,3 +77,18 @@ def split_names(folder: str | Path, split: str) -> list[str]:
     """Mesh names of one split, in the order of :func:`load_aligned`."""
     meta = read_prepared_meta(folder)
     return list(meta.get("splits", {}).get(split, []))
+
+
+def describe_bands(meta: dict) -> str:
+    """The bands of a prepared.json as words, e.g. ``high: euclidean_std (eigenvectors 128..N), low: ...``;
+    a DR band says its normalisation (per channel or per vertex, paper 4.1.2). What every report
+    prints about the representation, read from the file, never a fixed sentence."""
+    words = []
+    for b in meta.get("bands", []):
+        rep = b.get("representation", "?")
+        if str(rep).startswith("dr_norm"):
+            rep += " (normalised DR, " + ("per vertex" if b.get("options", {}).get("per_vertex") or rep.endswith("vertex")
+                                          else "per channel") + ")"
+        lo, hi = b.get("k_start", 0), b.get("k_stop")
+        words.append(f"{b.get('name')}: {rep} (eigenvectors {lo}..{'N' if hi is None else hi})")
+    return "; ".join(words)

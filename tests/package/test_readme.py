@@ -38,6 +38,8 @@ FAST_PY = {'k=500': 'k=30', 'preset="quick"': 'preset="tiny", epochs=1'}
 FAST = [
     ("data ict-multi --n 300", "data ict-multi --n 12"),
     ("data ict --n 150", "data ict --n 4"),
+    ("data anny --part hand --n 1000", "data anny --part hand --n 40"),
+    ("docs/anny/fist.json", str(REPO / "docs" / "anny" / "fist.json")),
     ("evaluate runs/multi300 --preset quick --out runs/eval",
      "evaluate runs/multi300 --preset tiny --epochs 1 --k 30 --variants ours,pca64 --out runs/eval"),
     ("evaluate runs/multi300 --preset quick --table 2 --out runs/eval2",
@@ -59,9 +61,10 @@ FAST = [
     ("runs/demo/model_gamma1", "runs/m1"),  # the demo's model: `make demo` is not run here
 ]
 #: settings that must not survive the substitution
-REALISTIC = ["--ks 100,", "60,500", "--k 500", "--preset quick", "--preset paper", "--nproc 4", "--n 300", "--n 150", "host0"]
+REALISTIC = ["--ks 100,", "60,500", "--k 500", "--preset quick", "--preset paper", "--nproc 4", "--n 300", "--n 150", "host0",
+             "--n 1000"]
 #: the make targets of the README, and whether this test runs them
-MAKE_TARGETS = {"demo": False, "test": False, "bench-quick": True}
+MAKE_TARGETS = {"demo": False, "demo-hand": False, "test": False, "bench-quick": True}
 
 
 def _blocks(lang: str) -> list[str]:

@@ -28,7 +28,20 @@ def good(tmp_path_factory, ict_root):
     prep3 = prepare(data, root / "prep3", k=30, bands=BandSpec.at_edges([10, 30]), cache_dir=cache, progress=False)
     model3 = root / "model3"  # three bands (issue 22), the closed-form pca preset: seconds
     train(prep3, model3, preset="pca", seed=0, device="cpu", progress=False, cache_dir=cache, log=lambda s: None)
-    return {"data": data, "prep": prep, "model": model, "cache": cache, "prep3": prep3, "model3": model3}
+    good = {"data": data, "prep": prep, "model": model, "cache": cache, "prep3": prep3, "model3": model3}
+    try:  # the articulated set of data anny (optional extra): 30 hands, their pca model and pose map
+        import anny  # noqa: F401
+    except ImportError:
+        return good
+    from spectralmesh.data.articulated import build_anny_dataset
+    from spectralmesh.workflows.pose import fit
+
+    hands = build_anny_dataset(root / "hands", part="hand", n=30, seed=2, progress=False)
+    hprep = prepare(hands, root / "hand_prep", k=30, cache_dir=cache, progress=False)
+    hmodel = root / "hand_model"
+    train(hprep, hmodel, preset="pca", seed=0, device="cpu", progress=False, cache_dir=cache, log=lambda s: None)
+    fit(hmodel, root / "hand_pose", data=hands, log=lambda s: None)
+    return {**good, "hands": hands, "hand_model": hmodel, "hand_pose": root / "hand_pose"}
 
 
 class World:

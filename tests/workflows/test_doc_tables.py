@@ -10,9 +10,9 @@ import pytest
 from spectralmesh.errors import SpectralMeshError
 
 ROOT = Path(__file__).resolve().parents[2]
-DOCS = ("README.md", "docs/evaluation.md")
+DOCS = ("README.md", "docs/evaluation.md", "docs/data_anny.md")
 #: the header rows of the tables allowed outside a generated block: they hold no measured numbers
-NOT_MEASURED = {"README.md": {"| package | why |"}, "docs/evaluation.md": set()}
+NOT_MEASURED = {"README.md": {"| package | why |"}, "docs/evaluation.md": set(), "docs/data_anny.md": set()}
 
 
 @pytest.mark.parametrize("doc", DOCS)
@@ -20,7 +20,7 @@ def test_docs_tables_are_what_the_command_writes(doc):
     from spectralmesh.workflows.doc_tables import BLOCK, _rewrite
 
     old, new, stale = _rewrite(ROOT, ROOT / doc)
-    assert len(BLOCK.findall(old)) >= (1 if doc == "README.md" else 15)
+    assert len(BLOCK.findall(old)) >= {"README.md": 1, "docs/evaluation.md": 15}.get(doc, 1)
     assert not stale, (f"{stale} differ from what `python -m spectralmesh.workflows.doc_tables write` writes "
                        "from the committed results; run it (and commit the results it reads)")
     assert new == old

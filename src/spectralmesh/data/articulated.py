@@ -306,6 +306,8 @@ def _register() -> None:
         """A ``data anny`` folder: groups phenotype, pose and detail (crease gain and pores)."""
 
         groups = FACTOR_GROUPS
+        swap_words = ("A's phenotype and pose with B's skin detail (B's crease gain and pores; the creases stay where "
+                      "A's pose puts them)")
 
         def __init__(self, folder):
             super().__init__(folder)

@@ -27,6 +27,8 @@ class FactorSet:
     donor, ``detail`` among them (the one a high-band swap should move)."""
 
     groups: tuple[str, ...] = ()
+    #: the truth of a high-band swap, in words (reports print it)
+    swap_words: str = "A with B's detail"
 
     def __init__(self, folder: str | Path):
         self.folder = Path(folder)

@@ -775,6 +775,7 @@ def _register() -> None:
         """An ``ict-multi`` folder: groups identity, expression and detail (wrinkles and pores)."""
 
         groups = FACTOR_GROUPS
+        swap_words = "A's identity and expression with B's wrinkles and pores"
 
         def __init__(self, folder):
             super().__init__(folder)

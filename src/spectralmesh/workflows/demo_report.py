@@ -59,6 +59,8 @@ def _swap_rows(cfg, prepared: Path, labelled: dict[str, MeshModel]) -> tuple[lis
 
 
 def _header(cfg, prepared: Path, preset: str) -> tuple[HtmlReport, str]:
+    from ..prepared import describe_bands
+
     """The report with its title and data line; and the high band's DR normalisation (per vertex or channel)."""
     meta = read_prepared_meta(prepared)
     high = next((b for b in meta["bands"] if b["name"] == "high"), None)
@@ -67,7 +69,7 @@ def _header(cfg, prepared: Path, preset: str) -> tuple[HtmlReport, str]:
     rep = HtmlReport(f"spectralmesh demo: Deep Spectral Meshes on {meta['n_meshes']} {kind} heads")
     rep.text(f"Dataset: {meta['n_meshes']} {kind} heads ({meta['n_vertices']} vertices, {meta['n_faces']} triangles), "
              f"split {', '.join(f'{s} {len(v)}' for s, v in meta['splits'].items())}; k = {meta['k']}; "
-             f"training preset {preset}; high band: DR normalised {norm}. {SCORE_NOTE}")
+             f"training preset {preset}; bands: {describe_bands(meta)}. {SCORE_NOTE}")
     return rep, norm
 
 
@@ -202,7 +204,7 @@ def write_demo_report(cfg, prepared: Path, runs: dict[float, Path], single: Path
     rep.heading("Samples: variety")
     vrows, div = diversity_rows({**labelled, "single-band VAE": ref_model}, load_aligned(prepared, "train"),
                                 seed=cfg.seed)
-    rep.text("Mean L1 (cube units x1e-3) from the training mean head: real training meshes; samples with codes "
+    rep.text("Mean L1 (cube units x1e-3) from the training mean shape: real training meshes; samples with codes "
              "from the training codes' Gaussian (what `sample` draws); samples from the prior N(0, I); and the "
              "spread of the fitted samples around their own mean.", cls="note")
     rep.table(["model", "data", "samples (fitted)", "samples (prior)", "spread (fitted)"], vrows, fmt="{:.3f}")

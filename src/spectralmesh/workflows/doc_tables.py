@@ -42,6 +42,16 @@ SOURCE is a folder relative to the repository root (``docs/evaluation/ict150``),
     ``SOURCE/results*.json`` (:func:`~spectralmesh.workflows.choose_k.doc_table`), ``part=criteria``
     (the k each chose) or ``part=sweep`` (the validated sweeps' scores per k).
 
+``anny-dofs``
+    the degrees of freedom of an articulated part (SOURCE: ``hand``, ``body`` or ``head``) as
+    :data:`spectralmesh.data.poses.PARTS` defines them, and ``anny-creases`` its creases.
+``anny-energy``
+    the band figures of ``spectralmesh bench anny`` (SOURCE: its JSON file): the share of the
+    creases' and pores' energy above each k and their share of the high band, per part.
+``pose-maps``
+    the scores of ``spectralmesh pose fit`` for every ``SOURCE/*.json`` (a copy of a pose map's
+    ``pose_map.json``): synthesis, ceiling and floor on the test split, the code the pose explains.
+
 ``write`` rewrites every block from its source; ``check`` (and tests/workflows/test_doc_tables.py)
 fails when a block differs from what ``write`` would write. Nothing here trains or scores: a table
 is only ever as new as the committed results it is written from.
@@ -62,7 +72,7 @@ from ..errors import SpectralMeshError
 #: the command named in every generated block
 COMMAND = "python -m spectralmesh.workflows.doc_tables write"
 #: the files whose tables are generated (relative to the repository root)
-DOCS = ("README.md", "docs/evaluation.md")
+DOCS = ("README.md", "docs/evaluation.md", "docs/data_anny.md")
 BLOCK = re.compile(r"<!-- table (?P<source>\S+) (?P<kind>\S+)(?P<options>(?: \S+)*) -->\n(?P<body>.*?)<!-- /table -->",
                    flags=re.S)
 
@@ -285,7 +295,8 @@ def render(root: str | Path, source: str, kind: str, options: str = "") -> str:
     allowed = {"metrics": {"rows", "cols", "label", "first", "best"}, "ablation": {"names"},
                "ablation-bands": {"names"}, "choose-k": {"part"}, "bands": {"part", "presets"},
                "learning-curve": set(), "demo-timings": set(), "detail-oracle": set(),
-               "band-hybrid": set(), "learning-curve-epochs": {"configs"}}
+               "band-hybrid": set(), "learning-curve-epochs": {"configs"}, "anny-dofs": set(),
+               "anny-creases": set(), "anny-energy": set(), "pose-maps": set()}
     if kind not in allowed:
         raise SpectralMeshError(f"unknown table kind {kind!r} (choose from {', '.join(allowed)})")
     bad = set(opts) - allowed[kind]
@@ -335,6 +346,15 @@ def render(root: str | Path, source: str, kind: str, options: str = "") -> str:
 
         text = timings_table(root / source)
         files = [f"`{source}`"]
+    elif kind in ("anny-dofs", "anny-creases"):
+        text = anny_dof_table(source) if kind == "anny-dofs" else anny_crease_table(source)
+        files = [f"`spectralmesh.data.poses.PARTS[{source!r}]`"]
+    elif kind == "anny-energy":
+        text = anny_energy_table(root / source)
+        files = [f"`{source}`"]
+    elif kind == "pose-maps":
+        text = pose_map_table(root / source)
+        files = [f"`{source.rstrip('/')}/*.json`"]
     elif kind == "choose-k":
         from .choose_k import doc_table
 
@@ -355,6 +375,60 @@ def render(root: str | Path, source: str, kind: str, options: str = "") -> str:
         text = ablation.table(folder, present) if kind == "ablation" else ablation.band_table(folder, present)
         files = [f"`{source.rstrip('/')}/{{{','.join(present)}}}.json`"]
     return f"Written by `{COMMAND}` from {' and '.join(files)}.\n\n{text}"
+
+
+def _md(header: list[str], rows: list[list]) -> str:
+    return "\n".join(["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+                     + ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]) + "\n"
+
+
+def anny_dof_table(part: str) -> str:
+    from ..data.poses import part_spec
+
+    spec = part_spec(part)
+    rows = [[f"`{d.bone}`", d.motion, d.axis, f"{d.sign:+d}", f"{d.lo:g}", f"{d.hi:g}", d.group,
+             "yes" if d.coupled else "no"] for d in spec.dofs]
+    return _md(["bone", "motion", "axis (bone's rest frame)", "sign", "from (deg)", "to (deg)", "group",
+                "coupled (shares the group's curl)"], rows)
+
+
+def anny_crease_table(part: str) -> str:
+    from ..data.poses import part_spec
+
+    spec = part_spec(part)
+    rows = [[c.name, f"`{c.bone}`", f"`{c.dof}`", c.side, f"{1e3 * c.depth:g}", f"{1e3 * c.sigma:g}",
+             "one groove" if c.wavelength == 0 else f"folds, {1e3 * c.wavelength:g} mm", f"{1e3 * c.offset:g}"]
+            for c in spec.creases]
+    return _md(["crease", "at the head of", "driven by", "side", "depth at full drive (mm)", "window sigma (mm)",
+                "profile", "offset along the bone (mm)"], rows)
+
+
+def anny_energy_table(path: Path) -> str:
+    doc = json.loads(Path(path).read_text())
+    recs = doc["records"] if isinstance(doc, dict) else doc
+    rows = [[r["method"].replace("anny ", ""), r["vertices"], r["k"], f"{r['crease_share_above_k']:.3f}",
+             f"{r['pore_share_above_k']:.3f}", f"{r['high_share_of_total']:.5f}", f"{r['crease_share_of_high']:.5f}",
+             f"{r['pore_share_of_high']:.5f}"] for r in recs if r.get("task") == "band energy"]
+    return _md(["part", "vertices", "k", "creases: energy above k", "pores: energy above k",
+                "high band: share of all deformation", "creases: share of the high band",
+                "pores: share of the high band"], rows)
+
+
+def pose_map_table(folder: Path) -> str:
+    rows = []
+    files = sorted(Path(folder).glob("*.json"), key=lambda p: (json.loads(p.read_text())["splits"]["train"], p.name))
+    if not files:
+        raise SpectralMeshError(f"{folder}: no pose-map results (*.json)")
+    for p in files:
+        d = json.loads(p.read_text())
+        s = d["scores"]
+        cell = lambda r: [f"{s[r]['l1_x1e3']:.2f}", f"{s[r]['dame_x1e2']:.3f}", f"{s[r]['crease_share_high']:.3f}"]  # noqa: E731
+        rows.append([d["part"], d["splits"]["train"], d["kind"] + ("" if d["kind"] == "ridge" else f", seed {d['seed']}"),
+                     *cell("synthesis"), *cell("ceiling"), *cell("floor"),
+                     f"{s['code_r2']['low']:.3f}", f"{s['code_r2']['high']:.3f}", f"{d['fit_seconds']:.1f}"])
+    return _md(["part", "train meshes", "pose map", "synthesis L1 x1e-3", "synthesis DAME* x1e-2",
+                "synthesis crease share (high band)", "ceiling L1", "ceiling DAME*", "ceiling crease share",
+                "floor L1", "floor DAME*", "floor crease share", "low code R²", "high code R²", "fit s"], rows)
 
 
 def _rewrite(root: Path, doc: Path, only: Path | None = None) -> tuple[str, str, list[str]]:

@@ -29,6 +29,14 @@ METRICS = ("l1_x1e3", "dame_x1e2", "dihedral_x1e2")
 HEAD = {"l1_x1e3": "L1 x1e-3", "dame_x1e2": "DAME* x1e-2", "dihedral_x1e2": "\\|Δθ\\| x1e-2"}  # escaped for markdown
 
 
+def swap_words(dataset) -> str:
+    """What "A with B's detail" is for the data set's generator (its factor set's words)."""
+    from ..data.factor_sets import factor_set
+
+    fs = factor_set(dataset)
+    return fs.swap_words if fs is not None else "A with B's detail"
+
+
 def _table(rows: list[list[str]], header: list[str]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
@@ -52,9 +60,13 @@ def write_eval_report(cfg, results: dict, summary: dict, apps: dict | None = Non
     t3 = [[d["label"]] + _cells(d, ("train", "test")) for d in results.values()]
     nets = {v: d for v, d in results.items() if v != "pca64"}
     sched = sorted({f"{d.get('epochs')} epochs / {d.get('steps')} steps" for d in nets.values()})
+    from ..prepared import describe_bands, read_prepared_meta
+
+    bands = sorted({describe_bands(read_prepared_meta(prepared_of(out, v))) for v in results
+                    if (Path(prepared_of(out, v)) / "prepared.json").is_file()})
     md = [f"# Reconstruction comparison on `{Path(cfg.dataset).name}`", "",
           f"Preset **{summary['preset']}** ({', '.join(sched) or 'no networks'}); k = {cfg.k}; seed {cfg.seed}; "
-          f"DR normalised per channel (sec. 4.1.2) unless the row says per vertex. {SCORE_NOTE} "
+          f"bands of the variants: {' | '.join(bands) or 'none'}. {SCORE_NOTE} "
           "Means over the meshes of each split.", "",
           "## Table 3 (train / test)", "", _table(t3, _header("method", ("train", "test"))), ""]
     chosen = [f"{d['label']}: epoch {d['selected_epoch']} of {d.get('epochs')}" for d in nets.values()
@@ -155,7 +167,7 @@ def _applications_md(out: Path, apps: dict) -> list[str]:
         n = next(iter(apps["band_swap"].values()))["n"]
         md += ["## Band swap against the truth (issue 12)", "",
                f"{n} test pairs (A, B): decode [Z_high(B) | Z_low(A)] and compare with the generator's mesh of "
-               "A's identity and expression with B's wrinkles and pores. Next to it: the reconstruction error of that "
+               f"{swap_words(cfg.dataset)}. Next to it: the reconstruction error of that "
                "true mesh itself (what a perfect swap would still cost) and of A. Leakage: the other band's change "
                "(M-norm) when one band's code is swapped, relative to swapping the other band's own code (0 = none). "
                "Detail transferred: the share of the true change T - A that the swap adds to A's reconstruction, "
@@ -169,7 +181,7 @@ def _applications_md(out: Path, apps: dict) -> list[str]:
                       ["model", "edited", "share in the other band", "std", "RMS change (cube)"]), ""]
     if apps.get("diversity_rows"):
         md += ["## Samples: variety", "",
-               "Mean L1 (cube units x1e-3) from the training mean head: real training meshes; samples with codes from "
+               "Mean L1 (cube units x1e-3) from the training mean shape: real training meshes; samples with codes from "
                "the training codes' Gaussian (`sample`'s default); samples from N(0, I); spread of the fitted samples.", "",
                _table([[r[0]] + [f"{x:.3f}" for x in r[1:]] for r in apps["diversity_rows"]],
                       ["model", "data", "samples (fitted)", "samples (prior)", "spread (fitted)"]), ""]
