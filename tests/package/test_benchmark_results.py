@@ -115,3 +115,15 @@ def test_band_swap_recheck_reproduces_the_committed_ablation():
     assert rows[16]["max_rel_diff"] == 0 and "0 at batch 16" in ev
     lo, hi = min(r["graph_part_rel"] for r in rows.values()), max(r["graph_part_rel"] for r in rows.values())
     assert f"{100 * lo:.0f}-{100 * hi:.0f} %" in ev
+
+
+def test_articulated_figures_are_the_committed_ones():
+    bench = (ROOT / "BENCHMARKS.md").read_text()
+    anny = json.loads((RESULTS / "anny.json").read_text())
+    for r in (r for r in anny if r["task"] == "generate"):
+        assert f"| {r['meshes']} | {r['seconds']:.2f} s | **{r['meshes_per_s']:.1f}** |" in bench, r["method"]
+    (prep,) = [r for r in anny if r["task"] == "prepare"]
+    assert f"**{prep['seconds']:.1f} s**,\nof which the basis {prep['basis_s']:.2f} s" in bench
+    for name in ("train_hand", "train_ict"):
+        (r,) = [x for x in json.loads((RESULTS / f"{name}.json").read_text()) if x["task"] == "train_step"]
+        assert f"| **{r['meshes_per_s']:.1f}** | {r['gflop_per_mesh_train']:.3f} |" in bench, name

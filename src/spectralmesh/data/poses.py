@@ -325,9 +325,11 @@ def read_pose_file(path: str | Path, spec: PartSpec) -> tuple[np.ndarray, np.nda
     bones = spec.posed_bones
     for bone, motions in pose.items():
         if bone not in bones:
-            near = [b for b in bones if b.lower().startswith(str(bone).lower()[:6])][:3]
-            raise SpectralMeshError(f"{path}: unknown bone {bone!r} (part {spec.name} poses "
-                                    f"{', '.join(near or bones[:4])}{'' if near else ', ...'})")
+            import difflib
+
+            near = difflib.get_close_matches(str(bone), bones, n=3, cutoff=0.5)
+            raise SpectralMeshError(f"{path}: unknown bone {bone!r} (part {spec.name} poses {len(bones)} bones, "
+                                    f"{bones[0]} to {bones[-1]}{'; closest: ' + ', '.join(near) if near else ''})")
         if not isinstance(motions, dict):
             raise SpectralMeshError(f"{path}: pose of {bone!r} must be an object {{motion: degrees}}")
         for motion, value in motions.items():
