@@ -1,6 +1,6 @@
 """The pictures of docs/data_anny.md and the README's articulated-shapes section (docs tooling, not the product).
 
-    python scripts/anny_figures.py --out docs/anny [--pose-map runs/hand1000_pose]
+    python scripts/anny_figures.py --out docs/anny [--pose-map runs/hand3000_pose --pose-map runs/hand3000_pose_mlp]
 
 Writes, from the generator (spectralmesh.data.articulated) with fixed seeds:
   samples_hand.png, samples_body.png, samples_head.png  rest pose, every flexion at its maximum,
@@ -8,8 +8,9 @@ Writes, from the generator (spectralmesh.data.articulated) with fixed seeds:
       head also a close-up framed on the mesh's deepest crease;
   hand_curl.png     one hand at curl 0, 0.3, 0.6, 0.9 of every finger: palm creases deepen, knuckle folds flatten;
   crease_drive.png  depth of each hand crease against its joint angle (C3), the recorded function;
-and with ``--pose-map`` (a folder of `spectralmesh pose fit`): pose_synthesis.png, test meshes of the
-pose map's data set beside their synthesis from the pose alone, with the error and the creases as heat maps.
+and with ``--pose-map`` (folders of `spectralmesh pose fit` of one model, repeated): pose_synthesis.png,
+test meshes of the data set beside each map's synthesis from the pose alone, with the errors and
+the creases as heat maps.
 """
 from __future__ import annotations
 
@@ -118,51 +119,59 @@ def crease_drive(out: Path) -> Path:
     return path
 
 
-def pose_synthesis(pose_map: Path, out: Path, rows: int = 3) -> Path:
+def pose_synthesis(pose_maps: list[Path], out: Path, rows: int = 3) -> Path:
+    """Test meshes of the first map's data set beside each map's synthesis and its error (one
+    error scale for all), the true creases and the last map's high band against the truth's."""
     from spectralmesh.apps.pose import PoseMap, pose_data
     from spectralmesh.data.articulated import synthesize
-    from spectralmesh.eval.pose import to_frame
+    from spectralmesh.eval.pose import highest_band, to_frame
 
-    pm = PoseMap.load(pose_map)
-    model = pm.load_model()
-    pd = pose_data(model, pm.meta["dataset"], splits=("train", "test"))
+    pms = [PoseMap.load(p) for p in pose_maps]
+    model = pms[0].load_model()
+    pd = pose_data(model, pms[0].meta["dataset"], splits=("train", "test"))
     f = pd.factors["test"].subset(np.arange(rows))
     T_in, F = synthesize(f)
     T0_in, _ = synthesize(f.replace(crease_gain=np.zeros(f.n)))
     T, pose = model.frame.align(T_in, mode="rigid")
     T0 = to_frame(model.frame, pose, T0_in)
-    S = model.decode(pm.predict(f.pose_deg, f.phenotype))
-    top = max(model.pipeline.bands, key=lambda b: b.k_start).name
-    HS, HT0 = model.pipeline.split(S)[top], model.pipeline.split(T0)[top]
-    err = np.linalg.norm(S - T, axis=2)
+    syn = [pm.load_model().decode(pm.predict(f.pose_deg, f.phenotype)) for pm in pms]
+    err = [np.linalg.norm(S - T, axis=2) for S in syn]
+    top = highest_band(model)
     crease_true = np.linalg.norm(T - T0, axis=2)
-    crease_syn = np.linalg.norm(HS - HT0, axis=2)  # the synthesis' high band against the truth's, no creases
-    es = ColorScale.from_values(err, label="|S - T| (cube)", vmax=float(np.percentile(err, 99)))
+    crease_syn = np.linalg.norm(model.pipeline.split(syn[-1])[top] - model.pipeline.split(T0)[top], axis=2)
+    es = ColorScale.from_values(np.concatenate(err), label="|S - T| (cube)",
+                                vmax=float(np.percentile(np.concatenate(err), 99)))
     cs = ColorScale.from_values(crease_true, label="crease (cube)", vmax=float(crease_true.max()))
     tiles = []
     for b in range(rows):
-        fr = Framing.from_meshes([T[b], S[b]], view=(20, 10), aspect=1.0)
-        tiles.append([render_mesh(T[b], F, framing=fr, size=SIZE), render_mesh(S[b], F, framing=fr, size=SIZE),
-                      render_mesh(S[b], F, framing=fr, size=SIZE, colors=es.colors(err[b])),
-                      render_mesh(T[b], F, framing=fr, size=SIZE, colors=cs.colors(crease_true[b])),
-                      render_mesh(S[b], F, framing=fr, size=SIZE, colors=cs.colors(crease_syn[b]))])
+        fr = Framing.from_meshes([T[b]] + [S[b] for S in syn], view=(20, 10), aspect=1.0)
+        row = [render_mesh(T[b], F, framing=fr, size=SIZE)]
+        for S, e in zip(syn, err):
+            row += [render_mesh(S[b], F, framing=fr, size=SIZE), render_mesh(S[b], F, framing=fr, size=SIZE,
+                                                                          colors=es.colors(e[b]))]
+        row += [render_mesh(T[b], F, framing=fr, size=SIZE, colors=cs.colors(crease_true[b])),
+                render_mesh(syn[-1][b], F, framing=fr, size=SIZE, colors=cs.colors(crease_syn[b]))]
+        tiles.append(row)
+    cols = ["truth T"]
+    for pm in pms:
+        cols += [f"synthesis S ({pm.kind})", f"|S - T| ({pm.kind})"]
+    cols += ["true creases |T - T0|", f"high band |H(S) - H(T0)| ({pms[-1].kind})"]
     path = out / "pose_synthesis.png"
-    figure_grid(tiles, row_labels=[f"test {pd.names['test'][b][-4:]}" for b in range(rows)],
-                col_labels=["truth T", f"synthesis S ({pm.kind})", "|S - T|", "true creases |T - T0|",
-                            "high band |H(S) - H(T0)|"],
+    figure_grid(tiles, row_labels=[f"test {pd.names['test'][b][-4:]}" for b in range(rows)], col_labels=cols,
                 colorbars=[es, cs], path=path,
-                title=f"unseen poses synthesised from the skeleton alone ({pm.kind} pose map, {len(pd.names['train'])} training hands)")
+                title=f"unseen poses synthesised from the skeleton alone ({len(pd.names['train'])} training hands)")
     return path
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--pose-map", type=Path, default=None)
-    ap.add_argument("--parts", default="hand,body,head")
+    ap.add_argument("--pose-map", type=Path, action="append", default=None,
+                    help="a pose map folder (repeat: one synthesis column pair per map, all of one model)")
+    ap.add_argument("--parts", default="hand,body,head", help="sample grids of these parts (none: skip them)")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
-    done = [samples(p, a.out) for p in a.parts.split(",") if p]
+    done = [samples(p, a.out) for p in a.parts.split(",") if p and p != "none"]
     done += [hand_curl(a.out), crease_drive(a.out)]
     if a.pose_map is not None:
         done.append(pose_synthesis(a.pose_map, a.out))
