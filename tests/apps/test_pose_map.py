@@ -4,10 +4,8 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pytest
 
 from conftest import requires_anny
-from spectralmesh.errors import SpectralMeshError
 
 
 def test_ridge_solve_matches_lstsq_of_the_augmented_system():

@@ -11,55 +11,28 @@ gamma = 0, mostly the moved band otherwise).
 """
 from __future__ import annotations
 
-import io
 import os
 import shutil
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-CHROMIUM = os.environ.get("SPECTRALMESH_CHROMIUM", "/usr/bin/chromium")
-LAUNCH_ARGS = ["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader"]
+from browser_kit import CHROMIUM, LAUNCH_ARGS, browser_missing
+from browser_kit import changed as _changed
+from browser_kit import drawn as _drawn
+from browser_kit import view as _view
+from browser_kit import wait as _wait
 
-if not (os.path.isfile(CHROMIUM) and os.access(CHROMIUM, os.X_OK)):
-    pytest.skip(f"studio browser test skipped: no Chromium at {CHROMIUM} (install the Debian package: "
-                "apt-get install chromium; .ci/run does this in CI)", allow_module_level=True)
-try:
-    from playwright.sync_api import sync_playwright
-except ImportError:
-    pytest.skip("studio browser test skipped: the Python package playwright is not installed "
-                "(pip install playwright; the system Chromium is used, no browser download)",
-                allow_module_level=True)
+if browser_missing():
+    pytest.skip(browser_missing(), allow_module_level=True)
+from playwright.sync_api import sync_playwright  # noqa: E402
+
 pytest.importorskip("viser")
 
 
-def _wait(cond, timeout: float = 30.0, what: str = "condition") -> None:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
-def _view(page) -> np.ndarray:
-    """The 3D view (left part of the page, outside the control panel) as an RGB array."""
-    from PIL import Image
-
-    png = page.screenshot(clip={"x": 0, "y": 160, "width": 840, "height": 620})
-    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.float64)
-
-
-def _drawn(img: np.ndarray) -> bool:
-    """Not blank: a good share of the view differs from the background colour."""
-    bg = np.median(img.reshape(-1, 3), axis=0)
-    return float((np.abs(img - bg).sum(axis=2) > 30).mean()) > 0.05
-
-
-def _changed(a: np.ndarray, b: np.ndarray) -> bool:
-    return float((np.abs(a - b).sum(axis=2) > 24).mean()) > 0.002
 
 
 def _band_shares(model, D: np.ndarray) -> dict[str, float]:

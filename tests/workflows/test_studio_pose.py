@@ -17,15 +17,17 @@ from __future__ import annotations
 import logging
 import os
 import shutil
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 FINGER_DOF = "finger2-1.R:flex"  # the index finger's knuckle (MCP) flexion, 0..90 degrees
-CHROMIUM = os.environ.get("SPECTRALMESH_CHROMIUM", "/usr/bin/chromium")
-LAUNCH_ARGS = ["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader"]
+from browser_kit import CHROMIUM, LAUNCH_ARGS, browser_missing
+from browser_kit import changed as _changed
+from browser_kit import drawn as _drawn
+from browser_kit import view as _view
+from browser_kit import wait as _wait
 
 
 @pytest.fixture(scope="module")
@@ -251,14 +253,6 @@ def test_cli_model_must_be_the_pose_maps(hands, tmp_path, capsys, monkeypatch, t
 
 # ----------------------------------------------------------------------------- the page
 
-def _wait(cond, timeout: float = 30.0, what: str = "condition") -> None:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if cond():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
-
 
 @pytest.fixture()
 def studio(state):
@@ -305,35 +299,8 @@ def test_pose_sliders_over_the_websocket(studio, hands, caplog):
         page.close()
 
 
-def _browser_missing() -> str | None:
-    if not (os.path.isfile(CHROMIUM) and os.access(CHROMIUM, os.X_OK)):
-        return (f"studio browser test skipped: no Chromium at {CHROMIUM} (install the Debian package: "
-                "apt-get install chromium; .ci/run does this in CI)")
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        return ("studio browser test skipped: the Python package playwright is not installed "
-                "(pip install playwright; the system Chromium is used, no browser download)")
-    return None
 
 
-def _view(page) -> np.ndarray:
-    """The 3D view (left part of the page, outside the control panel) as an RGB array."""
-    import io
-
-    from PIL import Image
-
-    png = page.screenshot(clip={"x": 0, "y": 160, "width": 840, "height": 620})
-    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.float64)
-
-
-def _drawn(img: np.ndarray) -> bool:
-    bg = np.median(img.reshape(-1, 3), axis=0)
-    return float((np.abs(img - bg).sum(axis=2) > 30).mean()) > 0.02
-
-
-def _changed(a: np.ndarray, b: np.ndarray) -> bool:
-    return float((np.abs(a - b).sum(axis=2) > 24).mean()) > 0.002
 
 
 @pytest.fixture()
@@ -356,7 +323,7 @@ def page_studio(request, tmp_path):
     s.stop()
 
 
-@pytest.mark.skipif(_browser_missing() is not None, reason=str(_browser_missing()))
+@pytest.mark.skipif(browser_missing() is not None, reason=str(browser_missing()))
 def test_finger_slider_in_headless_chromium(page_studio):
     """Headless Chromium: the pose panel is on the page, End on the index finger's flexion slider
     bends the finger (the server decodes the pose map's codes and pushes them; the view changes)."""
@@ -381,7 +348,7 @@ def test_finger_slider_in_headless_chromium(page_studio):
                 pass  # no software-rendering notice (a GPU), or already gone
             page.get_by_text("Rest pose").first.wait_for(timeout=30_000)
             page.get_by_text("change from the rest pose").first.wait_for(timeout=30_000)
-            _wait(lambda: _drawn(_view(page)), 45, "the hand on screen")
+            _wait(lambda: _drawn(_view(page), 0.02), 45, "the hand on screen")
             shot0 = _view(page)
             serial = st.last.serial
             thumb = page.locator(f'[id="{studio.pose_sliders[FINGER_DOF]._impl.uuid}"] [role=slider]')
@@ -396,7 +363,7 @@ def test_finger_slider_in_headless_chromium(page_studio):
             on = _on_finger(spec, FINGER_DOF)
             assert moved[on].mean() > 2.0 * moved[~on].mean()
             _wait(lambda: _changed(shot0, _view(page)), 30, "the bent finger on screen")
-            assert _drawn(_view(page)) and studio.errors == 0
+            assert _drawn(_view(page), 0.02) and studio.errors == 0
             target = os.environ.get("SPECTRALMESH_STUDIO_POSE_SCREENSHOT")
             if target:
                 Path(target).parent.mkdir(parents=True, exist_ok=True)

@@ -17,8 +17,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from .common import record
 
 #: ``--quick``: 16 hands, two ks, no prepare

@@ -273,17 +273,12 @@ def build_anny_dataset(out: str | Path, part: str = "hand", n: int = 300, seed: 
 
 
 def read_manifest(folder: str | Path) -> dict[str, Any]:
-    """The ``manifest.json`` of a ``data anny`` folder, checked for its format."""
-    from ..io.files import read_json
+    """The ``manifest.json`` of a ``data anny`` folder, checked for its format and part."""
+    from .dataset_writer import read_generated_manifest
 
-    p = Path(folder) / "manifest.json"
-    doc = read_json(p, "manifest")
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise SpectralMeshError(f"{p}: not an anny data set manifest")
-    if doc.get("version") != VERSION:
-        raise SpectralMeshError(f"{p}: anny manifest version {doc.get('version')}, this code reads {VERSION}")
+    doc = read_generated_manifest(folder, FORMAT, VERSION, "anny data set")
     if doc.get("part") not in PARTS:
-        raise SpectralMeshError(f"{p}: unknown part {doc.get('part')!r}")
+        raise SpectralMeshError(f"{Path(folder) / 'manifest.json'}: unknown part {doc.get('part')!r}")
     return doc
 
 

@@ -53,3 +53,16 @@ def finish_dataset(od: OutputDir, manifest: dict[str, Any], split: dict[str, lis
     write_json(od.path / SPLIT, {"seed": seed, **split})
     write_json(od.path / MANIFEST, manifest)
     return od.path
+
+
+def read_generated_manifest(folder: str | Path, fmt: str, version: int, what: str) -> dict[str, Any]:
+    """The ``manifest.json`` of a generated folder, checked for its ``format`` and ``version``
+    (``what`` names the generator in the one-line errors)."""
+    p = Path(folder) / MANIFEST
+    doc = read_json(p, "manifest")
+    if not isinstance(doc, dict) or doc.get("format") != fmt:
+        raise SpectralMeshError(f"{p}: not an {what} manifest (format "
+                                f"{doc.get('format') if isinstance(doc, dict) else None!r})")
+    if doc.get("version") != version:
+        raise SpectralMeshError(f"{p}: {what} manifest version {doc.get('version')}, this code reads {version}")
+    return doc

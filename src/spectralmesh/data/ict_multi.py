@@ -707,15 +707,9 @@ def build_ict_multi_dataset(out: str | Path, n: int = 300, seed: int = 0, region
 
 def read_manifest(folder: str | Path) -> dict[str, Any]:
     """The ``manifest.json`` of an ``ict-multi`` folder, checked for its format."""
-    from ..io.files import read_json
+    from .dataset_writer import read_generated_manifest
 
-    p = Path(folder) / "manifest.json"
-    doc = read_json(p, "manifest")
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise SpectralMeshError(f"{p}: not an ict-multi manifest (format {doc.get('format') if isinstance(doc, dict) else None!r})")
-    if doc.get("version") != VERSION:
-        raise SpectralMeshError(f"{p}: ict-multi manifest version {doc.get('version')}, this code reads {VERSION}")
-    return doc
+    return read_generated_manifest(folder, FORMAT, VERSION, "ict-multi")
 
 
 def load_factors(folder: str | Path) -> MultiFactors:

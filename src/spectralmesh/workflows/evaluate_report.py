@@ -104,7 +104,7 @@ def write_eval_report(cfg, results: dict, summary: dict, apps: dict | None = Non
     # rasteriser, render/backends.py), so an error here is a bug and must be seen (one once hid a NameError).
     md += _render_rows(cfg, results, prepared_of)
     if apps:
-        md += _applications_md(out, apps)
+        md += _applications_md(out, apps, cfg.dataset)
     p = out / "report.md"
     atomic_write_text(p, "\n".join(md) + "\n")
     return p
@@ -155,7 +155,7 @@ def _tau(r: dict) -> str:
     return "—" if t is None else f"{t:.3f}"
 
 
-def _applications_md(out: Path, apps: dict) -> list[str]:
+def _applications_md(out: Path, apps: dict, dataset) -> list[str]:
     md = []
     if "band_swap" in apps:
         rows = []
@@ -167,7 +167,7 @@ def _applications_md(out: Path, apps: dict) -> list[str]:
         n = next(iter(apps["band_swap"].values()))["n"]
         md += ["## Band swap against the truth (issue 12)", "",
                f"{n} test pairs (A, B): decode [Z_high(B) | Z_low(A)] and compare with the generator's mesh of "
-               f"{swap_words(cfg.dataset)}. Next to it: the reconstruction error of that "
+               f"{swap_words(dataset)}. Next to it: the reconstruction error of that "
                "true mesh itself (what a perfect swap would still cost) and of A. Leakage: the other band's change "
                "(M-norm) when one band's code is swapped, relative to swapping the other band's own code (0 = none). "
                "Detail transferred: the share of the true change T - A that the swap adds to A's reconstruction, "
