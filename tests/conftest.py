@@ -16,6 +16,13 @@ def _ict_root() -> Path | None:
 
 
 ICT_ROOT = _ict_root()
+
+# anny's processed assets (about 1.4 GB, two minutes to build) are shared by every test, also those
+# that point SPECTRALMESH_CACHE at a scratch folder: pin anny's cache to the one of the real environment
+if "ANNY_CACHE_DIR" not in os.environ:
+    from spectralmesh.data.anny_rig import anny_cache_dir
+
+    os.environ["ANNY_CACHE_DIR"] = str(anny_cache_dir())
 requires_ict = pytest.mark.skipif(
     ICT_ROOT is None,
     reason="ICT-FaceKit data not found: set SPECTRALMESH_ICT or place it at ../shared/ict-facekit",

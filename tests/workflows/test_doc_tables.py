@@ -58,6 +58,8 @@ def _docs_copy(tmp_path: Path) -> Path:
     shutil.copytree(ROOT / "docs" / "evaluation", tmp_path / "docs" / "evaluation",
                     ignore=shutil.ignore_patterns("*.png"))
     shutil.copyfile(ROOT / "docs" / "demo_timings.json", tmp_path / "docs" / "demo_timings.json")
+    (tmp_path / "docs" / "benchmarks").mkdir()
+    shutil.copyfile(ROOT / "docs" / "benchmarks" / "anny.json", tmp_path / "docs" / "benchmarks" / "anny.json")
     return tmp_path
 
 

@@ -104,7 +104,8 @@ def run(args) -> list[dict]:
     after = tiles(V)
     recs += [record("render", f"{be}, face, after an in-process training", n, s, args.repeats, pixels=pix,
                     per_tile_ms=round(1e3 * s, 1), overdraw=round(face_od, 2), ratio_to_alone=round(s / alone[be], 2),
-                    threads_before_training=before, threads_at_render=_threads(), training_s=round(t_train, 1))
+                    threads_before_training=before, threads_at_render=_threads(), training_s=round(t_train, 1),
+                    heads=args.heads)
              for be, s in after.items()]
 
     rng = np.random.default_rng(0)

@@ -45,8 +45,9 @@ def add_arguments(p) -> None:
                    help="busy: time the steps alone and again beside a pure-Python busy loop (a child process)")
 
 
-#: the busy process of ``--beside busy``: one core kept busy until it is killed
-BUSY_LOOP = "while True: pass"
+#: the busy process of ``--beside busy``: one core kept busy until it is killed or its parent is
+#: gone (re-parented: SIGKILL, SIGTERM or a crash of the benchmark ends the loop too)
+BUSY_LOOP = "import os\nparent = os.getppid()\nwhile os.getppid() == parent: pass"
 
 
 def _busy_process():
@@ -225,7 +226,7 @@ def run(args) -> list[dict]:
                 "train_step", f"paper model, 2 bands, {p}, beside a busy loop", N, fb_busy, args.repeats, batch=B,
                 meshes_per_s=round(B / fb_busy, 2), meshes_per_s_alone=round(B / fb, 2),
                 share_of_solo=round(fb / fb_busy, 3), threads=beside[1], threads_alone=threads_used,
-                busy_process=f"python -c '{BUSY_LOOP}'", device=str(dev), architecture=args.arch, mesh=source,
+                busy_process="python -c 'loop while the parent lives'", device=str(dev), architecture=args.arch, mesh=source,
                 note="same steps, same run: alone first, then beside the busy loop"))
         ad = statistics.median(t[1] for t in times[p])
         fb_best = min(t[0] for t in times[p])

@@ -35,10 +35,24 @@ def _available() -> dict[str, object]:
     return mods
 
 
+def given_options(parser: argparse.ArgumentParser, argv) -> set[str]:
+    """The destinations of the options named on the command line ``argv`` (``--x v`` or ``--x=v``),
+    whatever their values: an option given at its default value is still given."""
+    tokens = [str(t) for t in (argv or [])]
+    out = set()
+    for action in parser._actions:
+        for opt in action.option_strings:
+            if any(t == opt or t.startswith(opt + "=") for t in tokens):
+                out.add(action.dest)
+    return out
+
+
 def apply_quick(mod, parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    """Set the module's ``QUICK`` values on ``args`` wherever the user kept the parser's default."""
+    """Set the module's ``QUICK`` values on ``args`` for every option the command line did not give
+    (``args.argv``; an option given at its default value keeps it)."""
+    given = given_options(parser, getattr(args, "argv", None))
     for key, value in getattr(mod, "QUICK", {}).items():
-        if getattr(args, key) == parser.get_default(key):
+        if key not in given:
             setattr(args, key, value)
 
 

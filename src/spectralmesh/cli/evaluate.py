@@ -49,8 +49,12 @@ def _evaluate(args) -> int:
 
     from ..workflows.evaluate import TABLE2_VARIANTS
 
-    if args.variants:
+    if args.variants is not None:
         variants = tuple(v.strip() for v in args.variants.split(",") if v.strip())
+        if not variants:
+            from ..errors import SpectralMeshError
+
+            raise SpectralMeshError(f"--variants {args.variants!r}: names no variant (a comma list, e.g. ours,pca64)")
     else:
         variants = TABLE2_VARIANTS if args.table == 2 else DEFAULT_VARIANTS
     cfg = EvalConfig(dataset=Path(args.dataset), out=Path(args.out), preset=args.preset, epochs=args.epochs,

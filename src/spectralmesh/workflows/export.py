@@ -119,6 +119,10 @@ def export_model(model_dir: str | Path, out: str | Path, fmt: str | None = None,
     cls.check_available()
     model = MeshModel.load(model_dir)
     inputs = _inputs(model_dir, codes, model)
+    for option, target in (("--out", out), ("--json", json_out)):
+        if target is not None and Path(target).resolve().is_relative_to(Path(model_dir).resolve()):
+            raise SpectralMeshError(f"{option} {target}: inside the model folder {model_dir}, which this command reads; "
+                                    "write the rig outside it")
     path = output_file(out, overwrite=overwrite, inputs=inputs)
     cls.check_path(path)
     if json_out is not None:
