@@ -73,6 +73,53 @@ def test_quick_keeps_the_options_given():
     args = p.parse_args([])
     cli_bench.apply_quick(mod, p, args)
     assert args.size == 3
+    default = p.get_default("size")
+    for argv in (["--size", str(default)], [f"--size={default}"]):  # given at its default value: kept (issue 37)
+        args = p.parse_args(argv)
+        args.argv = ["bench", "a", *argv, "--quick"]
+        cli_bench.apply_quick(mod, p, args)
+        assert args.size == default, argv
+
+
+def test_the_busy_child_ends_with_its_parent(tmp_path):
+    """``bench train --beside busy``'s child loops only while its parent lives: a parent killed by
+    SIGTERM (or SIGKILL) leaves no busy process behind (issue 37)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from spectralmesh.bench.train import BUSY_LOOP
+
+    pid_file = tmp_path / "child.pid"
+    parent = subprocess.Popen([sys.executable, "-c", (
+        "import subprocess, sys, time\n"
+        f"c = subprocess.Popen([sys.executable, '-c', {BUSY_LOOP!r}])\n"
+        f"open({str(pid_file)!r}, 'w').write(str(c.pid))\n"
+        "time.sleep(60)\n")])
+    end = time.monotonic() + 20
+    while not (pid_file.is_file() and pid_file.read_text()) and time.monotonic() < end:
+        time.sleep(0.05)
+    child = int(pid_file.read_text())
+    for sig in (signal.SIGTERM,):
+        parent.send_signal(sig)
+    parent.wait(timeout=20)
+
+    def alive(pid):
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().split()[2] != "Z"
+        except OSError:
+            return False
+
+    end = time.monotonic() + 10
+    while alive(child) and time.monotonic() < end:
+        time.sleep(0.05)
+    gone = not alive(child)
+    if not gone:
+        os.kill(child, signal.SIGKILL)
+    assert gone, "the busy child outlived its parent"
 
 
 def test_quick_settings_are_options_of_each_benchmark():

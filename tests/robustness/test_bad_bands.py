@@ -183,6 +183,16 @@ def evaluate_bands_repeated_set(w):
 
 
 @case
+def evaluate_variants_only_commas(w):
+    return Case(_evaluate(w, "--variants", ","), says=("--variants", "names no variant"), out=w.root / "ev")
+
+
+@case
+def evaluate_variants_empty(w):
+    return Case(_evaluate(w, "--variants", ""), says=("--variants", "names no variant"), out=w.root / "ev")
+
+
+@case
 def evaluate_no_reference_without_ks(w):
     return Case(_evaluate(w, "--no-reference"), says=("--no-reference", "--ks"), out=w.root / "ev")
 

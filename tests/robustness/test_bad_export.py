@@ -75,7 +75,13 @@ def export_out_is_the_codes(w):
 def export_out_is_a_model_file(w):
     m = w.copy("model3", "m")
     return _with(_export(w, "--format", "gltf", model=m, out=m / "weights.safetensors"),
-                 ("weights.safetensors", "is an input of this command"))
+                 ("weights.safetensors", "inside the model folder"))
+
+
+@case
+def export_out_inside_the_model_folder(w):
+    m = w.copy("model3", "m")
+    return _with(_export(w, model=m, out=m / "rig.glb"), ("--out", "rig.glb", "inside the model folder"))
 
 
 @case

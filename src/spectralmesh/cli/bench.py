@@ -49,10 +49,13 @@ def given_options(parser: argparse.ArgumentParser, argv) -> set[str]:
 
 def apply_quick(mod, parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """Set the module's ``QUICK`` values on ``args`` for every option the command line did not give
-    (``args.argv``; an option given at its default value keeps it)."""
-    given = given_options(parser, getattr(args, "argv", None))
+    (``args.argv``; an option given at its default value keeps it; without ``argv``, as for the
+    namespaces ``bench all`` makes, every option still at its default takes the quick value)."""
+    argv = getattr(args, "argv", None)
+    given = given_options(parser, argv)
     for key, value in getattr(mod, "QUICK", {}).items():
-        if key not in given:
+        kept = key in given if argv is not None else getattr(args, key) != parser.get_default(key)
+        if not kept:
             setattr(args, key, value)
 
 
