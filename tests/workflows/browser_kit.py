@@ -50,3 +50,19 @@ def drawn(img: np.ndarray, share: float = 0.05) -> bool:
 
 def changed(a: np.ndarray, b: np.ndarray) -> bool:
     return float((np.abs(a - b).sum(axis=2) > 24).mean()) > 0.002
+
+
+def open_studio_page(browser, url: str):
+    """A page on the studio at ``url`` once it is connected and has shown its first decode, with
+    the software-WebGL notice (no GPU) dismissed."""
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    page.goto(url)
+    page.get_by_text("decode #").first.wait_for(timeout=45_000)
+    note = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")
+    try:
+        note.first.wait_for(timeout=5_000)
+        note.first.locator("button").first.click()
+        note.first.wait_for(state="hidden", timeout=5_000)
+    except Exception:
+        pass  # no software-rendering notice (a GPU), or already gone
+    return page

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from browser_kit import CHROMIUM, LAUNCH_ARGS, browser_missing
+from browser_kit import CHROMIUM, LAUNCH_ARGS, browser_missing, open_studio_page
 from browser_kit import changed as _changed
 from browser_kit import drawn as _drawn
 from browser_kit import view as _view
@@ -58,16 +58,7 @@ def _keep(shot: Path, variable: str) -> None:
 
 def _open(browser, studio):
     """A page on the studio, once it is ready (connected, panel built, first decode shown, mesh drawn)."""
-    page = browser.new_page(viewport={"width": 1280, "height": 800})
-    page.goto(studio.url)
-    page.get_by_text("decode #").first.wait_for(timeout=45_000)
-    note = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")
-    try:
-        note.first.wait_for(timeout=5_000)
-        note.first.locator("button").first.click()
-        note.first.wait_for(state="hidden", timeout=5_000)
-    except Exception:
-        pass  # no software-rendering notice (a GPU), or already gone
+    page = open_studio_page(browser, studio.url)
     _wait(lambda: _drawn(_view(page)), 45, "the mesh on screen")
     return page
 

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 FINGER_DOF = "finger2-1.R:flex"  # the index finger's knuckle (MCP) flexion, 0..90 degrees
-from browser_kit import CHROMIUM, LAUNCH_ARGS, browser_missing
+from browser_kit import CHROMIUM, LAUNCH_ARGS, browser_missing, open_studio_page
 from browser_kit import changed as _changed
 from browser_kit import drawn as _drawn
 from browser_kit import view as _view
@@ -336,16 +336,7 @@ def test_finger_slider_in_headless_chromium(page_studio):
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=LAUNCH_ARGS)
         try:
-            page = browser.new_page(viewport={"width": 1280, "height": 800})
-            page.goto(studio.url)
-            page.get_by_text("decode #").first.wait_for(timeout=45_000)
-            note = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")
-            try:
-                note.first.wait_for(timeout=5_000)
-                note.first.locator("button").first.click()
-                note.first.wait_for(state="hidden", timeout=5_000)
-            except Exception:
-                pass  # no software-rendering notice (a GPU), or already gone
+            page = open_studio_page(browser, studio.url)
             page.get_by_text("Rest pose").first.wait_for(timeout=30_000)
             page.get_by_text("change from the rest pose").first.wait_for(timeout=30_000)
             _wait(lambda: _drawn(_view(page), 0.02), 45, "the hand on screen")
