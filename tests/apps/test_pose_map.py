@@ -82,3 +82,32 @@ def test_synth_writes_the_decoded_pose_and_refuses_bad_poses(anny_hands, tmp_pat
     assert not (tmp_path / "o2").exists()
     assert main(["pose", "synth", "--pose-map", str(anny_hands["pose"]), str(pose), "--out", str(out)]) == 2
     assert "exists already" in capsys.readouterr().err
+
+
+@requires_anny
+def test_skinned_like_carries_a_rest_mesh_as_the_rig_skins_it(anny_hands):
+    """Positive control: the generator's rest mesh (no creases, no pores) in the model frame, carried
+    to a pose, is the generator's mesh of that pose in the same frame; the crease view of the
+    truth at that pose is then its creases alone."""
+    from spectralmesh.apps.pose import PoseMap, similarity, skinned_like
+    from spectralmesh.data.articulated import sample_factors, synthesize
+    from spectralmesh.eval.pose import to_frame
+
+    pm = PoseMap.load(anny_hands["pose"])
+    model = pm.load_model()
+    spec = pm.spec
+    f = sample_factors("hand", 2, seed=9)
+    rest = np.zeros(len(spec.dofs))
+    bare = f.replace(crease_gain=np.zeros(2), pore_amplitude=np.zeros(2))
+    R_in, _ = synthesize(bare.replace(pose_deg=np.stack([rest, rest])))
+    P_in, _ = synthesize(bare)
+    A, pose = model.frame.align(R_in[:1], mode="rigid")
+    got = skinned_like(pm, A[0], rest, f.pose_deg[0], f.phenotype[0])
+    want = to_frame(model.frame, pose, P_in[:1])[0]
+    assert np.abs(got - want).max() < 1e-9 * np.ptp(want)
+    T_in, _ = synthesize(f.subset([0]).replace(pore_amplitude=np.zeros(1)))  # with creases
+    crease = np.linalg.norm(to_frame(model.frame, pose, T_in)[0] - got, axis=1)
+    truth = np.linalg.norm(to_frame(model.frame, pose, T_in)[0] - to_frame(model.frame, pose, P_in[:1])[0], axis=1)
+    np.testing.assert_allclose(crease, truth, atol=1e-9)
+    s, Rm, t = similarity(A[0], R_in[0])  # the helper: an exact similarity is recovered
+    np.testing.assert_allclose(s * A[0] @ Rm.T + t, R_in[0], atol=1e-10)

@@ -359,5 +359,39 @@ def test_finger_slider_in_headless_chromium(page_studio):
             if target:
                 Path(target).parent.mkdir(parents=True, exist_ok=True)
                 page.screenshot(path=target)
+            # the crease view: the heat against the rest pose skinned to this pose (what the model adds)
+            from spectralmesh.workflows.studio_state import HEAT_AGAINST
+
+            shot1, frames = _view(page), studio.frames
+            assert st.set_pose_heat(HEAT_AGAINST[1])
+            studio.request()
+            page.get_by_text("skinned to this pose").first.wait_for(timeout=30_000)
+            _wait(lambda: studio.frames > frames and _changed(shot1, _view(page)), 30, "the crease view on screen")
+            assert studio.errors == 0
+            target = os.environ.get("SPECTRALMESH_STUDIO_POSE_CREASE_SCREENSHOT")
+            if target:
+                Path(target).parent.mkdir(parents=True, exist_ok=True)
+                page.screenshot(path=target)
         finally:
             browser.close()
+
+
+def test_crease_view_is_the_change_beyond_skinning(state, hands):
+    """``heat map against: rest pose, skinned to this pose``: the reference is the rest synthesis
+    carried by the rig's skinning (spectralmesh.apps.pose.skinned_like), so bending a finger shows
+    what the model adds beyond the bones' motion; bad choices are refused, state unchanged."""
+    from spectralmesh.apps.pose import skinned_like
+    from spectralmesh.workflows.studio_state import HEAT_AGAINST
+
+    st, spec = state, hands["pm"].spec
+    assert not st.set_pose_heat("nothing") and not st.set_pose_heat(3) and st.pose.heat_against == HEAT_AGAINST[0]
+    assert st.set_pose(FINGER_DOF, spec.dof(FINGER_DOF).hi)
+    plain, _ = st.heat_reference()
+    assert st.set_pose_heat(HEAT_AGAINST[1])
+    ref, label = st.heat_reference()
+    assert "skinned" in label
+    want = skinned_like(st.pose.map, plain, st.pose.rest, st.pose.angles, st.pose.phenotype, fit_to=st.current)
+    np.testing.assert_allclose(ref, want, atol=1e-12, rtol=0)
+    # (on the fixture's 51 hands the ridge map bends the finger badly, so what it adds beyond skinning
+    # is mostly its error; docs/data_anny.md measures the view on the 2,550-hand MLP map)
+    assert st.set_pose_heat(HEAT_AGAINST[0]) and st.heat_reference()[1] == "the rest pose (same phenotype)"

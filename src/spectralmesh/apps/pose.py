@@ -311,3 +311,46 @@ def code_r2(pm: PoseMap, data: PoseData, split: str = "test") -> dict[str, float
         s += c
     return out
 
+
+
+def similarity(A: np.ndarray, G: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """(s, R, t) minimising ||s A R^T + t - G|| over a scale, a rotation and a shift (Umeyama 1991)."""
+    ca, cg = A.mean(axis=0), G.mean(axis=0)
+    A0, G0 = A - ca, G - cg
+    U, S, Vt = np.linalg.svd(G0.T @ A0)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    R = U @ D @ Vt
+    s = float(np.trace(np.diag(S) @ D) / np.sum(A0 * A0))
+    return s, R, cg - s * ca @ R.T
+
+
+def skinned_like(pm: PoseMap, rest_mesh: np.ndarray, rest_deg: np.ndarray, angles_deg: np.ndarray,
+                 phenotype: np.ndarray, fit_to: np.ndarray | None = None) -> np.ndarray:
+    """A model-frame mesh of the rest pose (N, 3) carried to ``angles_deg`` by the rig's linear
+    blend skinning alone, in the model frame: the pose as skinning would make it. A synthesis
+    minus this is what the band model adds beyond skinning (the creases, the pose's correctives),
+    not the motion of the bones: the studio's crease view.
+
+    The mesh is taken into the data frame by the similarity that best maps it onto the rig's rest
+    mesh of ``phenotype`` (:func:`similarity`), into anny's frame by the part's output rotation,
+    then each vertex by ``M_v(angles) M_v(rest)^-1`` (``M_v`` its blended LBS transform), and back.
+    ``fit_to``: a model-frame mesh of the pose (the synthesis); the result is then moved rigidly
+    onto it (every mesh of the model frame was aligned by its own rotation, section 4.1, so a bent
+    finger also turns the whole hand a little in that frame)."""
+    from ..data.anny_rig import rig
+
+    r = rig(pm.part)
+    Q = np.asarray(r.spec.to_output, dtype=np.float64)
+    V, P = r.rest(np.asarray(phenotype, np.float64)[None])
+    rest_deg = np.asarray(rest_deg, np.float64)[None]
+    G = r.skin(V, P, rest_deg)[0] @ Q.T
+    s, R, t = similarity(np.asarray(rest_mesh, np.float64), G)
+    Y = (s * rest_mesh @ R.T + t) @ Q  # anny's frame
+    M = r.vertex_transforms(np.concatenate([P, P]), np.concatenate([rest_deg, np.asarray(angles_deg, np.float64)[None]]))
+    Yh = np.concatenate([Y, np.ones((len(Y), 1))], axis=1)
+    Z = np.einsum("vij,vj->vi", M[1] @ np.linalg.inv(M[0]), Yh)[:, :3] @ Q.T
+    out = ((Z - t) @ R) / s
+    if fit_to is not None:
+        _, R2, _ = similarity(out, np.asarray(fit_to, np.float64))
+        out = (out - out.mean(axis=0)) @ R2.T + np.asarray(fit_to, np.float64).mean(axis=0)
+    return out

@@ -126,16 +126,24 @@ class Rig:
                                                 rest_vertices=torch.from_numpy(np.ascontiguousarray(rest_vertices)))
         return V.numpy().copy()
 
-    def posed_heads(self, rest_poses: np.ndarray, angles_deg: np.ndarray) -> np.ndarray:
-        """(n, B, 3) bone heads in the frame :meth:`skin` writes (the root at the origin, fixed):
-        anny's rest model lives in the whole body's frame, its skinning maps the root to identity."""
+    def bone_transforms(self, rest_poses: np.ndarray, angles_deg: np.ndarray) -> np.ndarray:
+        """(n, B, 4, 4) what LBS applies per bone: x = sum_j w_j T_j [rest x; 1] (:meth:`skin`)."""
         import torch
 
         T = torch.from_numpy(self.local_transforms(angles_deg))
         with torch.no_grad():
             bt, _ = self.model.get_bone_transforms(T, torch.from_numpy(np.ascontiguousarray(rest_poses)),
                                                    pose_parameterization="local-bone")
-        bt = bt.numpy()
+        return bt.numpy().copy()
+
+    def vertex_transforms(self, rest_poses: np.ndarray, angles_deg: np.ndarray) -> np.ndarray:
+        """(n, N, 4, 4) each vertex's blended LBS transform sum_j w_vj T_j."""
+        return np.einsum("vb,nbij->nvij", self.weights, self.bone_transforms(rest_poses, angles_deg))
+
+    def posed_heads(self, rest_poses: np.ndarray, angles_deg: np.ndarray) -> np.ndarray:
+        """(n, B, 3) bone heads in the frame :meth:`skin` writes (the root at the origin, fixed):
+        anny's rest model lives in the whole body's frame, its skinning maps the root to identity."""
+        bt = self.bone_transforms(rest_poses, angles_deg)
         heads = rest_poses[:, :, :3, 3]
         return np.einsum("nbij,nbj->nbi", bt[:, :, :3, :3], heads) + bt[:, :, :3, 3]
 

@@ -48,6 +48,8 @@ SOURCE is a folder relative to the repository root (``docs/evaluation/ict150``),
 ``anny-energy``
     the band figures of ``spectralmesh bench anny`` (SOURCE: its JSON file): the share of the
     creases' and pores' energy above each k and their share of the high band, per part.
+``crease-view``
+    the studio's two pose heat maps as a finger bends (SOURCE: ``scripts/anny_crease_view.py``'s JSON).
 ``pose-maps``
     the scores of ``spectralmesh pose fit`` for every ``SOURCE/*.json`` (a copy of a pose map's
     ``pose_map.json``): synthesis, ceiling and floor on the test split, the code the pose explains.
@@ -296,7 +298,7 @@ def render(root: str | Path, source: str, kind: str, options: str = "") -> str:
                "ablation-bands": {"names"}, "choose-k": {"part"}, "bands": {"part", "presets"},
                "learning-curve": set(), "demo-timings": set(), "detail-oracle": set(),
                "band-hybrid": set(), "learning-curve-epochs": {"configs"}, "anny-dofs": set(),
-               "anny-creases": set(), "anny-energy": set(), "pose-maps": set()}
+               "anny-creases": set(), "anny-energy": set(), "pose-maps": set(), "crease-view": set()}
     if kind not in allowed:
         raise SpectralMeshError(f"unknown table kind {kind!r} (choose from {', '.join(allowed)})")
     bad = set(opts) - allowed[kind]
@@ -351,6 +353,13 @@ def render(root: str | Path, source: str, kind: str, options: str = "") -> str:
         files = [f"`spectralmesh.data.poses.PARTS[{source!r}]`"]
     elif kind == "anny-energy":
         text = anny_energy_table(root / source)
+        files = [f"`{source}`"]
+    elif kind == "crease-view":
+        d = json.loads((root / source).read_text())
+        text = _md(["index curl", "change from the rest pose, mean over the index finger (mm)",
+                    "beyond skinning, mean over the index finger (mm)", "beyond skinning, largest (mm)"],
+                   [[k, f"{v['plain_mean_index_mm']:.2f}", f"{v['beyond_mean_index_mm']:.2f}", f"{v['beyond_max_mm']:.2f}"]
+                    for k, v in d.items()])
         files = [f"`{source}`"]
     elif kind == "pose-maps":
         text = pose_map_table(root / source)

@@ -321,6 +321,13 @@ class Studio:
                     self._on(s, f"phenotype {name}", lambda v, n=name: st.set_phenotype(n, v), resync="pose")
                     self.phenotype_sliders[name] = s
             self.rest_btn = gui.add_button("Rest pose")
+            from .studio_state import HEAT_AGAINST
+
+            self.pose_heat = gui.add_dropdown("heat map against", options=list(HEAT_AGAINST),
+                                              initial_value=st.pose.heat_against,
+                                              hint="the rest pose skinned to this pose: the heat is what the model "
+                                                   "adds beyond skinning (the creases), not the bones' motion")
+            self._on(self.pose_heat, "pose heat map", lambda v: st.set_pose_heat(v))
         self._on(self.rest_btn, "rest pose", lambda v: st.reset_pose(), resync=True)
 
     # ------------------------------------------------------------------ callbacks

@@ -247,6 +247,10 @@ class Decoded:
 
 
 
+#: the pose panel's heat-map references (:meth:`StudioState.set_pose_heat`)
+HEAT_AGAINST = ("rest pose", "rest pose, skinned to this pose")
+
+
 class PosePanel:
     """The pose panel's values over a :class:`~spectralmesh.apps.pose.PoseMap` of the studio's model.
 
@@ -267,6 +271,9 @@ class PosePanel:
         self.phenotype = np.array([(lo + hi) / 2 for _, lo, hi in self.spec.phenotypes], dtype=np.float64)
         self.rest_key: bytes | None = None
         self.rest_mesh: np.ndarray | None = None
+        #: what the heat map compares the synthesis with: the rest pose, or the rest pose carried to
+        #: the current pose by the rig's skinning (then the heat is what the model adds: creases)
+        self.heat_against = HEAT_AGAINST[0]
 
     def codes(self, angles: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """{band: (c,)} = the pose map's prediction at ``angles`` (default the current) and the phenotype."""
@@ -520,6 +527,11 @@ class StudioState:
             if p.rest_key != key or p.rest_mesh is None:
                 p.rest_mesh = self._decode(p.codes(p.rest), keep=False, exact=True).vertices
                 p.rest_key = key
+            if p.heat_against == HEAT_AGAINST[1]:
+                from ..apps.pose import skinned_like
+
+                return (skinned_like(p.map, p.rest_mesh, p.rest, p.angles, p.phenotype, fit_to=self.current),
+                        "the rest pose skinned to this pose (what the model adds: creases, correctives)")
             return p.rest_mesh, "the rest pose (same phenotype)"
 
     # ------------------------------------------------------------------ facts for the page
@@ -641,6 +653,17 @@ class StudioState:
                 return False
             self.pose.phenotype[got[0]] = got[1]
             self._pose_changed()
+            return True
+
+    def set_pose_heat(self, value: Any) -> bool:
+        """What the heat map compares the pose synthesis with: one of :data:`HEAT_AGAINST`."""
+        with self.lock:
+            if self.pose is None:
+                return reject("pose heat map", value, "no pose map (start the studio with --pose-map)")
+            v = _check_choice(value, HEAT_AGAINST, "pose heat map")
+            if v is None:
+                return False
+            self.pose.heat_against = v
             return True
 
     def reset_pose(self) -> bool:
