@@ -10,7 +10,6 @@ studio's "heat map against: rest pose, skinned to this pose"), in mm.
 """
 import numpy as np, json
 from spectralmesh.apps.pose import PoseMap, skinned_like
-from spectralmesh.data.articulated import sample_factors, synthesize
 from spectralmesh.data.anny_rig import rig
 from spectralmesh.render import ColorScale, Framing, figure_grid, render_mesh
 pm = PoseMap.load("runs/hand3000_pose_mlp"); model = pm.load_model(); spec = pm.spec

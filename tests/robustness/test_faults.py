@@ -87,7 +87,11 @@ def test_kill_during_training_then_resume(good, tmp_path, capsys):
     out = capsys.readouterr().out
     assert f"trained 2 epochs (epochs {done}->{done + 2})" in out
     assert not [q.name for q in run.iterdir() if "tmp" in q.name]
-    assert _weights_epoch(run) == done + 2 == json.loads((run / "checkpoint.json").read_text())["epoch"]
+    # the checkpoint holds the last epoch (to resume); the model's weights the selected one
+    # (spectralmesh.train.selection: the best validation epoch, the start included), whichever that is
+    assert json.loads((run / "checkpoint.json").read_text())["epoch"] == done + 2
+    selected = json.loads((run / "config.json").read_text())["selection"]["epoch"]
+    assert _weights_epoch(run) == selected <= done + 2
 
 
 @pytest.mark.parametrize("argv", [["--debug", "data", "check"], ["data", "check", "--debug"], ["data", "--debug", "check"]])
