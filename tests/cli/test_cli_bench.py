@@ -94,17 +94,14 @@ def test_the_busy_child_ends_with_its_parent(tmp_path):
 
     pid_file = tmp_path / "child.pid"
     parent = subprocess.Popen([sys.executable, "-c", (
-        "import subprocess, sys, time\n"
-        f"c = subprocess.Popen([sys.executable, '-c', {BUSY_LOOP!r}])\n"
+        "import os, subprocess, sys, time\n"
+        f"c = subprocess.Popen([sys.executable, '-c', {BUSY_LOOP!r}, str(os.getpid())])\n"
         f"open({str(pid_file)!r}, 'w').write(str(c.pid))\n"
         "time.sleep(60)\n")])
     end = time.monotonic() + 20
     while not (pid_file.is_file() and pid_file.read_text()) and time.monotonic() < end:
         time.sleep(0.05)
     child = int(pid_file.read_text())
-    for sig in (signal.SIGTERM,):
-        parent.send_signal(sig)
-    parent.wait(timeout=20)
 
     def alive(pid):
         try:
@@ -112,6 +109,11 @@ def test_the_busy_child_ends_with_its_parent(tmp_path):
                 return f.read().split()[2] != "Z"
         except OSError:
             return False
+
+    time.sleep(0.5)
+    assert alive(child), "the busy child did not keep running beside its parent"
+    parent.send_signal(signal.SIGTERM)
+    parent.wait(timeout=20)
 
     end = time.monotonic() + 10
     while alive(child) and time.monotonic() < end:

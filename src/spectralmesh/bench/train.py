@@ -45,16 +45,19 @@ def add_arguments(p) -> None:
                    help="busy: time the steps alone and again beside a pure-Python busy loop (a child process)")
 
 
-#: the busy process of ``--beside busy``: one core kept busy until it is killed or its parent is
-#: gone (re-parented: SIGKILL, SIGTERM or a crash of the benchmark ends the loop too)
-BUSY_LOOP = "import os\nparent = os.getppid()\nwhile os.getppid() == parent: pass"
+#: the busy process of ``--beside busy`` (``python -c BUSY_LOOP PARENT_PID``): one core kept busy
+#: until it is killed or its parent is gone (re-parented: SIGKILL, SIGTERM or a crash of the
+#: benchmark ends the loop too; the parent's PID is passed, not read at start, so a parent that dies
+#: before the child runs its first line is seen too)
+BUSY_LOOP = "import os, sys\nparent = int(sys.argv[1])\nwhile os.getppid() == parent: pass"
 
 
 def _busy_process():
+    import os
     import subprocess
     import sys
 
-    return subprocess.Popen([sys.executable, "-c", BUSY_LOOP], stdin=subprocess.DEVNULL)
+    return subprocess.Popen([sys.executable, "-c", BUSY_LOOP, str(os.getpid())], stdin=subprocess.DEVNULL)
 
 
 def _template(mesh: str = "ict"):
