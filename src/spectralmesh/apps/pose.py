@@ -314,13 +314,14 @@ def code_r2(pm: PoseMap, data: PoseData, split: str = "test") -> dict[str, float
 
 
 def similarity(A: np.ndarray, G: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    """(s, R, t) minimising ||s A R^T + t - G|| over a scale, a rotation and a shift (Umeyama 1991)."""
+    """(s, R, t) minimising ||s A R^T + t - G|| over a scale, a rotation and a shift (Umeyama 1991;
+    the rotation by :func:`spectralmesh.geometry.alignment.kabsch`)."""
+    from ..geometry.alignment import kabsch
+
     ca, cg = A.mean(axis=0), G.mean(axis=0)
     A0, G0 = A - ca, G - cg
-    U, S, Vt = np.linalg.svd(G0.T @ A0)
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    R = U @ D @ Vt
-    s = float(np.trace(np.diag(S) @ D) / np.sum(A0 * A0))
+    R = kabsch(A0, G0)
+    s = float(np.sum((A0 @ R.T) * G0) / np.sum(A0 * A0))
     return s, R, cg - s * ca @ R.T
 
 

@@ -157,48 +157,52 @@ def swap_group(factors: AnnyFactors, a_idx, b_idx, group: str) -> AnnyFactors:
 
 # ---------------------------------------------------------------------------------- synthesis
 
-def synthesize_parts(factors: AnnyFactors) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(base, creases, pores, faces): the posed mesh without detail, and the posed displacement of
-    the creases and of the pores (each (n, N, 3)); ``base + creases + pores`` is (A2)."""
+def _rest_chunks(factors: AnnyFactors):
+    """The rig, then per block of meshes: (its slice, its factors, rest meshes S, their bone
+    frames, the normals n(S)) of (A2); one block of :data:`~.anny_rig.CHUNK` meshes at a time."""
     from .anny_rig import CHUNK, rig
-    from .creases import part_detail
     from .detail import batched_vertex_normals
 
     r = rig(factors.part)
-    det = part_detail(factors.part)
-    n, N = factors.n, r.n_vertices
-    base, crease, pore = (np.empty((n, N, 3)) for _ in range(3))
-    for s in range(0, n, CHUNK):
-        f = factors.subset(slice(s, min(s + CHUNK, n)))
+    for s in range(0, factors.n, CHUNK):
+        f = factors.subset(slice(s, min(s + CHUNK, factors.n)))
         S, frames = r.rest(f.phenotype)
-        nrm = batched_vertex_normals(S, r.faces)
+        yield r, slice(s, s + f.n), f, S, frames, batched_vertex_normals(S, r.faces)
+
+
+def synthesize_parts(factors: AnnyFactors) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(base, creases, pores, faces): the posed mesh without detail, and the posed displacement of
+    the creases and of the pores (each (n, N, 3)); ``base + creases + pores`` is (A2)."""
+    from .creases import part_detail
+
+    det = part_detail(factors.part)
+    out = None
+    for r, sl, f, S, frames, nrm in _rest_chunks(factors):
+        if out is None:
+            out = [np.empty((factors.n, r.n_vertices, 3)) for _ in range(3)]
         hc = det.creases.heights(f.pose_deg, f.crease_gain)[:, :, None] * nrm
         hp = det.pores.heights(f.pore_seed, f.pore_amplitude)[:, :, None] * nrm
         P0 = r.skin(S, frames, f.pose_deg)
         P1 = r.skin(S + hc, frames, f.pose_deg)
         P2 = r.skin(S + hc + hp, frames, f.pose_deg)
-        sl = slice(s, s + f.n)
-        base[sl], crease[sl], pore[sl] = P0, P1 - P0, P2 - P1
+        out[0][sl], out[1][sl], out[2][sl] = P0, P1 - P0, P2 - P1
     Q = np.asarray(factors.spec.to_output).T
-    return base @ Q, crease @ Q, pore @ Q, r.faces
+    return out[0] @ Q, out[1] @ Q, out[2] @ Q, r.faces
 
 
 def synthesize(factors: AnnyFactors, detail: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """The meshes (n, N, 3) of (A2) and their triangles; ``detail=False``: without creases and pores."""
-    from .anny_rig import CHUNK, rig
     from .creases import part_detail
-    from .detail import batched_vertex_normals
 
-    r = rig(factors.part)
     det = part_detail(factors.part) if detail else None
-    out = np.empty((factors.n, r.n_vertices, 3))
-    for s in range(0, factors.n, CHUNK):
-        f = factors.subset(slice(s, min(s + CHUNK, factors.n)))
-        S, frames = r.rest(f.phenotype)
+    out = None
+    for r, sl, f, S, frames, nrm in _rest_chunks(factors):
+        if out is None:
+            out = np.empty((factors.n, r.n_vertices, 3))
         if det is not None:
             h = det.creases.heights(f.pose_deg, f.crease_gain) + det.pores.heights(f.pore_seed, f.pore_amplitude)
-            S = S + h[:, :, None] * batched_vertex_normals(S, r.faces)
-        out[s:s + f.n] = r.skin(S, frames, f.pose_deg)
+            S = S + h[:, :, None] * nrm
+        out[sl] = r.skin(S, frames, f.pose_deg)
     return out @ np.asarray(factors.spec.to_output).T, r.faces
 
 
