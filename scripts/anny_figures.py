@@ -124,7 +124,8 @@ def pose_synthesis(pose_maps: list[Path], out: Path, rows: int = 3) -> Path:
     error scale for all), the true creases and the last map's high band against the truth's."""
     from spectralmesh.apps.pose import PoseMap, pose_data
     from spectralmesh.data.articulated import synthesize
-    from spectralmesh.eval.pose import highest_band, to_frame
+    from spectralmesh.apps.pose import highest_band
+    from spectralmesh.eval.pose import to_frame
 
     pms = [PoseMap.load(p) for p in pose_maps]
     model = pms[0].load_model()

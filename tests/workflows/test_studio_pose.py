@@ -394,4 +394,14 @@ def test_crease_view_is_the_change_beyond_skinning(state, hands):
     np.testing.assert_allclose(ref, want, atol=1e-12, rtol=0)
     # (on the fixture's 51 hands the ridge map bends the finger badly, so what it adds beyond skinning
     # is mostly its error; docs/data_anny.md measures the view on the 2,550-hand MLP map)
+    # the fine band only: the current mesh less the top band of its difference from that reference
+    assert st.set_pose_heat(HEAT_AGAINST[2])
+    fine, label = st.heat_reference()
+    assert "fine band" in label
+    top = max(st.model.pipeline.bands, key=lambda b: b.k_start).name
+    H = st.model.pipeline.split(np.stack([st.current, want]))[top]
+    np.testing.assert_allclose(st.current - fine, H[0] - H[1], atol=1e-12, rtol=0)
+    low = [b.name for b in st.model.pipeline.bands if b.name != top]
+    L = st.model.pipeline.split(np.stack([st.current - fine, np.zeros_like(fine)]))
+    assert all(np.abs(L[b][0] - L[b][1]).max() < 1e-9 for b in low)  # nothing of the heat in the lower bands
     assert st.set_pose_heat(HEAT_AGAINST[0]) and st.heat_reference()[1] == "the rest pose (same phenotype)"

@@ -355,3 +355,20 @@ def skinned_like(pm: PoseMap, rest_mesh: np.ndarray, rest_deg: np.ndarray, angle
         _, R2, _ = similarity(out, np.asarray(fit_to, np.float64))
         out = (out - out.mean(axis=0)) @ R2.T + np.asarray(fit_to, np.float64).mean(axis=0)
     return out
+
+
+def highest_band(model) -> str:
+    """The name of the model's band of the highest eigenvectors (the one that starts last)."""
+    return max(model.pipeline.bands, key=lambda b: b.k_start).name
+
+
+def fine_reference(model, X: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """The mesh ``X - H(X - ref)`` (N, 3), with H the model's highest band of eq. 5 (the
+    projection on its eigenvectors, :meth:`~spectralmesh.features.FeaturePipeline.split`):
+    a heat map of ``X`` against it shows only the fine part of ``X - ref``. With ``ref`` the
+    rest pose skinned to this pose (:func:`skinned_like`) that is the creases without the
+    smooth part of the synthesis' own error (docs/data_anny.md, "In the studio")."""
+    top = highest_band(model)
+    X = np.asarray(X, np.float64)
+    parts = model.pipeline.split(np.stack([X, np.asarray(ref, np.float64)]))
+    return X - (np.asarray(parts[top][0]) - np.asarray(parts[top][1]))

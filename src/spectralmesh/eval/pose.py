@@ -39,11 +39,6 @@ def crease_share(X: np.ndarray, T0: np.ndarray, T: np.ndarray) -> float:
     return float(np.einsum("bi,bi->", (X - T0).reshape(len(X), -1), d)) / den
 
 
-def highest_band(model) -> str:
-    """The name of the model's band of the highest eigenvectors (the one that starts last)."""
-    return max(model.pipeline.bands, key=lambda b: b.k_start).name
-
-
 def to_frame(frame, pose, X: np.ndarray) -> np.ndarray:
     """Input-space meshes X (B, N, 3) into the model frame with the poses of other meshes (those
     ``frame.align`` returned): a = s (x - c) R^T, the inverse of ``Frame.unalign``."""
@@ -52,7 +47,7 @@ def to_frame(frame, pose, X: np.ndarray) -> np.ndarray:
 
 def score_pose_map(pm, model, data, split: str = "test") -> dict:
     """Scores of the pose map ``pm`` on ``split`` of :class:`~spectralmesh.apps.pose.PoseData`."""
-    from ..apps.pose import code_r2
+    from ..apps.pose import code_r2, highest_band
     from ..data.articulated import synthesize
     from ..metrics.scoring import score_reconstructions
 

@@ -49,7 +49,7 @@ SOURCE is a folder relative to the repository root (``docs/evaluation/ict150``),
     the band figures of ``spectralmesh bench anny`` (SOURCE: its JSON file): the share of the
     creases' and pores' energy above each k and their share of the high band, per part.
 ``crease-view``
-    the studio's two pose heat maps as a finger bends (SOURCE: ``scripts/anny_crease_view.py``'s JSON).
+    the studio's pose heat maps as a finger bends (SOURCE: ``scripts/anny_crease_view.py``'s JSON).
 ``pose-maps``
     the scores of ``spectralmesh pose fit`` for every ``SOURCE/*.json`` (a copy of a pose map's
     ``pose_map.json``): synthesis, ceiling and floor on the test split, the code the pose explains.
@@ -355,11 +355,7 @@ def render(root: str | Path, source: str, kind: str, options: str = "") -> str:
         text = anny_energy_table(root / source)
         files = [f"`{source}`"]
     elif kind == "crease-view":
-        d = json.loads((root / source).read_text())
-        text = _md(["index curl", "change from the rest pose, mean over the index finger (mm)",
-                    "beyond skinning, mean over the index finger (mm)", "beyond skinning, largest (mm)"],
-                   [[k, f"{v['plain_mean_index_mm']:.2f}", f"{v['beyond_mean_index_mm']:.2f}", f"{v['beyond_max_mm']:.2f}"]
-                    for k, v in d.items()])
+        text = crease_view_table(json.loads((root / source).read_text()))
         files = [f"`{source}`"]
     elif kind == "pose-maps":
         text = pose_map_table(root / source)
@@ -410,6 +406,27 @@ def anny_crease_table(part: str) -> str:
             for c in spec.creases]
     return _md(["crease", "at the head of", "driven by", "side", "depth at full drive (mm)", "window sigma (mm)",
                 "profile", "offset along the bone (mm)"], rows)
+
+
+def crease_view_table(d: dict) -> str:
+    """The studio's pose heat maps as a finger bends (``scripts/anny_crease_view.py``'s JSON): per
+    mesh and curl, the plain change over the finger, then for the views beyond skinning and its
+    fine band the mean heat on the crease, its 95th percentile elsewhere and r with the true change."""
+    def r(x):
+        return "-" if x is None else f"{x:.2f}"
+
+    rows = []
+    for mesh in ("synthesis", "ceiling", "truth"):
+        for curl, v in d[mesh].items():
+            if float(curl) == 0:
+                continue
+            b, f = v["beyond"], v["fine"]
+            rows.append([mesh, curl, f"{d['true_crease_change_mm'][curl]:.2f}", f"{v['plain']['mean_index_mm']:.1f}",
+                         f"{b['crease_mm']:.2f}", f"{b['elsewhere_p95_mm']:.2f}", r(b["r"]),
+                         f"{f['crease_mm']:.2f}", f"{f['elsewhere_p95_mm']:.2f}", r(f["r"])])
+    return _md(["mesh", "index curl", "deepest true crease change (mm)", "against the rest pose: mean over the finger (mm)",
+                "beyond skinning: on the creases (mm)", "elsewhere, p95 (mm)", "r",
+                "fine band: on the creases (mm)", "elsewhere, p95 (mm)", "r"], rows)
 
 
 def anny_energy_table(path: Path) -> str:

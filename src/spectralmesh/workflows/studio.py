@@ -326,7 +326,8 @@ class Studio:
             self.pose_heat = gui.add_dropdown("heat map against", options=list(HEAT_AGAINST),
                                               initial_value=st.pose.heat_against,
                                               hint="the rest pose skinned to this pose: the heat is what the model "
-                                                   "adds beyond skinning (the creases), not the bones' motion")
+                                                   "adds beyond skinning (the creases), not the bones' motion; "
+                                                   "fine band only: the part of it in the model's highest band")
             self._on(self.pose_heat, "pose heat map", lambda v: st.set_pose_heat(v))
         self._on(self.rest_btn, "rest pose", lambda v: st.reset_pose(), resync=True)
 

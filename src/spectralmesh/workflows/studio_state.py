@@ -248,7 +248,7 @@ class Decoded:
 
 
 #: the pose panel's heat-map references (:meth:`StudioState.set_pose_heat`)
-HEAT_AGAINST = ("rest pose", "rest pose, skinned to this pose")
+HEAT_AGAINST = ("rest pose", "rest pose, skinned to this pose", "rest pose skinned, fine band only")
 
 
 class PosePanel:
@@ -527,11 +527,14 @@ class StudioState:
             if p.rest_key != key or p.rest_mesh is None:
                 p.rest_mesh = self._decode(p.codes(p.rest), keep=False, exact=True).vertices
                 p.rest_key = key
-            if p.heat_against == HEAT_AGAINST[1]:
-                from ..apps.pose import skinned_like
+            if p.heat_against in HEAT_AGAINST[1:]:
+                from ..apps.pose import fine_reference, skinned_like
 
-                return (skinned_like(p.map, p.rest_mesh, p.rest, p.angles, p.phenotype, fit_to=self.current),
-                        "the rest pose skinned to this pose (what the model adds: creases, correctives)")
+                ref = skinned_like(p.map, p.rest_mesh, p.rest, p.angles, p.phenotype, fit_to=self.current)
+                if p.heat_against == HEAT_AGAINST[2]:
+                    return (fine_reference(self.model, self.current, ref),
+                            "the rest pose skinned to this pose, the fine band only (the creases, less the smooth error)")
+                return ref, "the rest pose skinned to this pose (what the model adds: creases, correctives)"
             return p.rest_mesh, "the rest pose (same phenotype)"
 
     # ------------------------------------------------------------------ facts for the page
