@@ -28,7 +28,7 @@ demo-hand: $(STAMP)
 	@echo "report: runs/demo_hand/eval/report.md; studio: $(BIN)/spectralmesh studio --pose-map runs/demo_hand/pose"
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q tests
+	$(BIN)/python -m pytest -q tests research/tests tools/docs/tests
 
 bench: $(STAMP)
 	$(BIN)/spectralmesh bench all --overwrite --json runs/bench/all.json

@@ -19,6 +19,13 @@ from typing import Sequence
 import numpy as np
 
 from .errors import SpectralMeshError
+from .spectral.bands import DEFAULT_K
+
+#: the files of a saved FeaturePipeline (part of every prepared directory, spectralmesh.prepared)
+PIPELINE = "pipeline.json"
+TEMPLATE = "template.safetensors"
+BASIS = "basis.safetensors"
+REPRESENTATIONS = "representations.safetensors"
 
 
 def check_edges(edges: Sequence[int], where: str | None = "band edges") -> list[int]:
@@ -46,12 +53,12 @@ class BandSpec:
     k_stop: int | None = None
 
     @staticmethod
-    def paper(k: int = 500) -> list["BandSpec"]:
+    def paper(k: int = DEFAULT_K) -> list["BandSpec"]:
         """The paper's two bands: high = remainder as normalised DR, low = first k as std. Euclidean."""
         return [BandSpec("high", "dr_norm", k, None), BandSpec("low", "euclidean_std", 0, k)]
 
     @staticmethod
-    def default(k: int = 500) -> list["BandSpec"]:
+    def default(k: int = DEFAULT_K) -> list["BandSpec"]:
         """This package's default two bands (issue 20): both as standardised Euclidean coordinates.
 
         A departure from the paper (4.1.2: the high band as normalised DR). With the PCA-started
@@ -274,10 +281,10 @@ class FeaturePipeline:
 
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
-        save_numpy(folder / "template.safetensors", {"faces": self.faces, "mean": self.mean})
+        save_numpy(folder / TEMPLATE, {"faces": self.faces, "mean": self.mean})
         if self.basis is not None:
-            save_numpy(folder / "basis.safetensors", {"U": self.basis.U, "eigenvalues": self.basis.eigenvalues,
-                                                      "mass": self.basis.mass})
+            save_numpy(folder / BASIS, {"U": self.basis.U, "eigenvalues": self.basis.eigenvalues,
+                                        "mass": self.basis.mass})
         rep_arrays: dict[str, np.ndarray] = {}
         rep_configs = {}
         for name, rep in self.reps.items():
@@ -287,11 +294,11 @@ class FeaturePipeline:
                 if k in ("mean", "faces"):
                     continue  # shared template, stored once
                 rep_arrays[f"{name}/{k}"] = v
-        save_numpy(folder / "representations.safetensors", rep_arrays or {"_empty": np.zeros(1)})
+        save_numpy(folder / REPRESENTATIONS, rep_arrays or {"_empty": np.zeros(1)})
         doc = {"format": "spectralmesh-pipeline", "version": 2, "bands": [asdict(b) for b in self.bands],
                "scale": self.frame.scale, "frame": self.frame.to_dict(), "representations": rep_configs,
                "basis": None if self.basis is None else {"k": int(self.basis.U.shape[1])}}
-        write_json(folder / "pipeline.json", doc)
+        write_json(folder / PIPELINE, doc)
 
     @classmethod
     def load(cls, folder: str | Path) -> "FeaturePipeline":
@@ -302,11 +309,11 @@ class FeaturePipeline:
         from .representations import representation_from_state
 
         folder = Path(folder)
-        for f in ("pipeline.json", "template.safetensors", "representations.safetensors"):
+        for f in (PIPELINE, TEMPLATE, REPRESENTATIONS):
             if not (folder / f).is_file():
                 raise SpectralMeshError(f"{folder / f}: missing (not a prepared/model directory?)")
-        pj = folder / "pipeline.json"
-        doc = read_json(pj, "pipeline.json")
+        pj = folder / PIPELINE
+        doc = read_json(pj, PIPELINE)
         scale = field(doc, "scale", "number", pj)
         bands_doc = list_of(doc, "bands", "dict", pj, min_len=1)
         reps_doc = field(doc, "representations", "dict", pj)
@@ -316,19 +323,19 @@ class FeaturePipeline:
         except TypeError as e:
             raise SpectralMeshError(f"{pj}: field 'bands' malformed ({e})") from None
         check_bands(bands, pj)
-        t = read_tensors(folder / "template.safetensors", required=("faces", "mean"))
+        t = read_tensors(folder / TEMPLATE, required=("faces", "mean"))
         basis = None
         if field(doc, "basis", "dict", pj, required=False, nullable=True):
             from .spectral import SpectralBasis
 
-            b = read_tensors(folder / "basis.safetensors", required=("U", "eigenvalues", "mass"))
+            b = read_tensors(folder / BASIS, required=("U", "eigenvalues", "mass"))
             basis = SpectralBasis(U=b["U"], eigenvalues=b["eigenvalues"], mass=b["mass"])
-        check_basis_covers(bands, basis, folder / "basis.safetensors" if basis is not None else pj, pj)
+        check_basis_covers(bands, basis, folder / BASIS if basis is not None else pj, pj)
         size_range = frame_doc.get("size_range", [1.0, 1.0])
         frame = Frame(mean=np.asarray(t["mean"], np.float64), scale=float(scale),
                       size_range=(float(size_range[0]), float(size_range[1])),
                       iterations=int(frame_doc.get("iterations", 0)), fitted_on=str(frame_doc.get("fitted_on", "all")))
-        ra = read_tensors(folder / "representations.safetensors")
+        ra = read_tensors(folder / REPRESENTATIONS)
         reps = {}
         for name, cfg in reps_doc.items():
             if not isinstance(cfg, dict):

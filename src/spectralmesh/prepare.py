@@ -29,14 +29,15 @@ folders and pass it), saying why.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 
 from .errors import SpectralMeshError
-from .features import BandSpec, FeaturePipeline
+from .spectral.bands import DEFAULT_K
+from .features import BASIS, PIPELINE, REPRESENTATIONS, BandSpec, FeaturePipeline
 from .prepared import ALIGNMENT, FEATURES, FORMAT, META, SPLITS, TEMPLATE, VERSION
 
 
@@ -49,7 +50,7 @@ def _say(msg: str) -> None:
 #: real deformation and above the rounding of float32 files (~6e-8)
 IDENTICAL_ATOL = 1e-6
 #: the files a prepared directory is made of (each checked to be writable before any work)
-_WRITES = (META, FEATURES, ALIGNMENT, TEMPLATE, "pipeline.json", "basis.safetensors", "representations.safetensors")
+_WRITES = (META, FEATURES, ALIGNMENT, TEMPLATE, PIPELINE, BASIS, REPRESENTATIONS)
 
 
 def _max_deviation(V, ids: np.ndarray, frame, chunk: int = 32) -> float:
@@ -126,7 +127,7 @@ def _recorded_k(meta_path: Path) -> int:
     from .io.files import read_json
 
     try:
-        k = read_json(meta_path, "prepared.json").get("k") if meta_path.is_file() else None
+        k = read_json(meta_path, META).get("k") if meta_path.is_file() else None
     except (SpectralMeshError, AttributeError):
         k = None
     return k if isinstance(k, int) and not isinstance(k, bool) and k >= 1 else 1
@@ -139,9 +140,8 @@ def _k_context(ms, split, idx, frame, bands_at, seed, solver, cache_dir, work, s
     from .spectral.k_criteria import KContext
 
     def train_chunks():
-        ids = idx["train"]
-        for i in range(0, len(ids), CHUNK):
-            yield frame.align(np.asarray(ms.vertices[ids[i:i + CHUNK]]), mode="rigid")[0]
+        for ids in _chunks(idx["train"]):
+            yield frame.align(np.asarray(ms.vertices[ids]), mode="rigid")[0]
 
     seen = set(split["train"]) | set(split["val"])
     return KContext(n_vertices=ms.n_vertices, faces=ms.faces, mean=frame.mean, train_chunks=train_chunks,
@@ -165,16 +165,12 @@ def _bands_with_options(bands: Sequence[BandSpec]) -> list[BandSpec]:
 CHUNK = 32
 
 
-def _workers() -> int:
-    import os
-
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:
-        return max(1, os.cpu_count() or 1)
+def _chunks(ids: np.ndarray) -> list[np.ndarray]:
+    """``ids`` cut into runs of :data:`CHUNK` meshes, in order."""
+    return [ids[i:i + CHUNK] for i in range(0, len(ids), CHUNK)]
 
 
-def prepare(dataset: str | Path, out: str | Path, k: int | str | None = 500, bands: Sequence[BandSpec] | None = None,
+def prepare(dataset: str | Path, out: str | Path, k: int | str | None = DEFAULT_K, bands: Sequence[BandSpec] | None = None,
             seed: int = 0, solver: str = "auto", cache_dir: str | Path | None = None, force: bool = False,
             progress: bool = True, overwrite: bool = False, say: Callable[[str], None] | None = None,
             workers: int | None = None, use_cache: bool = True, k_criterion: str | None = None,
@@ -184,8 +180,9 @@ def prepare(dataset: str | Path, out: str | Path, k: int | str | None = 500, ban
     Streaming: the meshes are read into a memory-mapped staging file, and every later step
     (alignment, band split, representation fits, features) works on chunks of :data:`CHUNK`
     meshes, writing features into a memory-mapped safetensors file; the DR forward and the band
-    split of the chunks run on ``workers`` threads (default: every core this process may use).
-    Peak memory is bounded whatever the number of meshes (``spectralmesh bench prepare``).
+    split of the chunks run on ``workers`` threads (default: every core this process may use,
+    :func:`spectralmesh.cpus.core_count`). Peak memory is bounded whatever the number of meshes
+    (``spectralmesh bench prepare``).
 
     The basis cache (``cache_dir``, default :func:`spectralmesh.cache.cache_root`) gains an entry
     only when this call succeeds; ``use_cache=False`` writes none (``prepare --no-cache``).
@@ -196,15 +193,76 @@ def prepare(dataset: str | Path, out: str | Path, k: int | str | None = 500, ban
     :mod:`spectralmesh.spectral.k_criteria`), recorded as prepared.json's ``k_choice``.
     """
     from .cache import deferred_writes
+    from .cpus import core_count
 
+    settings = _Settings(dataset=dataset, out=out, k=k, bands=bands, seed=seed, solver=solver, cache_dir=cache_dir,
+                         force=force, progress=progress, overwrite=overwrite, say=say or _say,
+                         workers=workers or core_count(), k_criterion=k_criterion, k_options=k_options)
     with deferred_writes(commit=use_cache):
-        return _prepare(dataset, out, k, bands, seed, solver, cache_dir, force, progress, overwrite, say, workers,
-                        k_criterion, k_options)
+        return _prepare(settings)
 
 
-def _prepare(dataset, out, k, bands, seed, solver, cache_dir, force, progress, overwrite, say, workers,
-             k_criterion=None, k_options=None) -> Path:
-    """:func:`prepare`, inside its cache transaction."""
+@dataclass(frozen=True)
+class _Settings:
+    """The arguments of one :func:`prepare` call, as its steps read them (``say`` and ``workers``
+    with their defaults filled in)."""
+
+    dataset: str | Path
+    out: str | Path
+    k: int | str | None
+    bands: Sequence[BandSpec] | None
+    seed: int
+    solver: str
+    cache_dir: str | Path | None
+    force: bool
+    progress: bool
+    overwrite: bool
+    say: Callable[[str], None]
+    workers: int
+    k_criterion: str | None
+    k_options: dict | None
+
+
+@dataclass
+class _Cut:
+    """The bands and their cut k as far as they are known: from the arguments
+    (:func:`_resolve_bands`), at the data set's size (:func:`_cut_at_data`), then at the criterion's
+    choice (:func:`_choose_k`). With ``k="auto"``: the ``criterion``, ``bands_at`` (k -> bands, eq. 5)
+    and the criterion's ``k_options``; ``k_request`` is what the provenance records of the choice,
+    ``k_choice`` what prepared.json records (None until chosen)."""
+
+    k: int | str
+    bands: list[BandSpec]
+    from_bands: bool = False
+    criterion: Any = None
+    bands_at: Callable[[int], list[BandSpec]] | None = None
+    k_options: dict | None = None
+    k_request: dict | None = None
+    k_choice: dict | None = None
+
+    @property
+    def auto(self) -> bool:
+        return self.criterion is not None
+
+    @property
+    def needs_basis(self) -> bool:
+        """Whether a band starts above eigenvector 0, so the split needs the spectral basis (eq. 5)."""
+        return any(b.k_start > 0 for b in self.bands)
+
+
+class _Data(NamedTuple):
+    """The loaded data set: the mesh set, its split (names per split and the split file, or None)
+    and the mesh ids of every split."""
+
+    ms: Any
+    split: dict[str, list[str]]
+    split_file: Path | None
+    idx: dict[str, np.ndarray]
+
+
+def _prepare(s: _Settings) -> Path:
+    """:func:`prepare`, inside its cache transaction: resolve the bands, load and split, reuse an
+    up-to-date ``out``, choose k, fit, stream the features, commit (prepared.json last)."""
     import os
     import shutil
     from concurrent.futures import ThreadPoolExecutor
@@ -212,203 +270,57 @@ def _prepare(dataset, out, k, bands, seed, solver, cache_dir, force, progress, o
     from threadpoolctl import threadpool_limits
     from tqdm.auto import tqdm
 
-    from .data.meshset import MeshSet
-    from .data.splits import dataset_split
-    from .io.files import TMP_PREFIX, OutputDir, read_json, refuse_inputs, remove_stale_temporaries, write_json
-    from .io.tensors import StreamingTensorFile, save_numpy
-    from .provenance import digest, mismatch
-    from .spectral import load_or_compute_basis
+    from .io.files import TMP_PREFIX, OutputDir, refuse_inputs
 
-    from .spectral.k_criteria import DEFAULT_CRITERION, get_k_criterion, option_flag
-
-    say = say or _say
-    from_bands = k is None and bands is not None  # k is the top edge of the given bands (prepare --bands)
-    if from_bands:
-        k = max([b.k_start for b in bands] + [1])
-    auto = isinstance(k, str) and k == "auto"
-    if not auto and (isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1):
-        raise SpectralMeshError(f"--k {k!r}: must be a positive integer or 'auto'")
-    if not auto and (k_criterion is not None or any(v is not None for v in (k_options or {}).values())):
-        given = "criterion" if k_criterion is not None else next(o for o, v in k_options.items() if v is not None)
-        raise SpectralMeshError(f"{option_flag(given)}: only with --k auto (k is fixed at {k})")
-    criterion = bands_at = None
-    if auto:
-        criterion = get_k_criterion(k_criterion or DEFAULT_CRITERION)
-        criterion.options(k_options, n_vertices=2 ** 62)  # bad values fail before the meshes are read
-        bands_at = bands_cut_at(bands)
-        bands = bands_at(1)  # the cut is chosen below, once the data set is loaded
-    od = OutputDir(out)
+    cut = _resolve_bands(s)
+    od = OutputDir(s.out)
     out = od.path
-    refuse_inputs([out], [dataset])  # an input is never an output: not into the data set's own folder
-    bands = _bands_with_options(bands if bands is not None else BandSpec.default(k))
-    needs_basis = any(b.k_start > 0 for b in bands)
-    workers = workers or _workers()
+    refuse_inputs([out], [s.dataset])  # an input is never an output: not into the data set's own folder
+    cut.bands = _bands_with_options(cut.bands)
+    needs_basis = cut.needs_basis  # of the bands asked for (k="auto": cut at 1, so a basis is needed)
     created = not out.exists()
     staging = out / f"{TMP_PREFIX}{os.getpid()}-staging"
     ok = False
     try:
         # load, split and every check come first, silently: a refused input prints one line only
-        if Path(dataset).is_dir():
-            files = MeshSet.list_files(dataset)
-        elif Path(dataset).is_file():
-            files = [Path(dataset)]
-        else:
-            raise SpectralMeshError(f"{dataset}: no such file or directory")
-        staging.mkdir(parents=True, exist_ok=True)
-        ms = MeshSet.from_files(files, memmap=staging / "vertices.npy")
-        ms.source = str(dataset)
-        split, split_file = dataset_split(ms.names, dataset, seed)  # check_dataset's first half
-        index = {n: i for i, n in enumerate(ms.names)}
-        idx = {s: np.array([index[n] for n in split[s]], dtype=np.int64) for s in SPLITS}
-        meta_path = out / META
-        k_request = None
-        if auto:  # the same data and criterion choose the k recorded last time: compare against it
-            k_options = criterion.options(k_options, ms.n_vertices)
-            k_request = {"criterion": criterion.name, **k_options}
-            k = min(_recorded_k(meta_path), k_options["k_max"])
-            bands = _bands_with_options(bands_at(k))
-        if needs_basis and max(b.k_start for b in bands) >= ms.n_vertices:
-            edges = sorted(b.k_start for b in bands if b.k_start > 0)
-            flag = f"--k {k}" if len(edges) == 1 and not from_bands else f"--bands {','.join(map(str, edges))}"
-            raise SpectralMeshError(f"{flag}: must be below the vertex count ({ms.n_vertices})")
-
-        prov = provenance_of(ms, split, bands, k, seed, solver, k_choice=k_request)
-        if meta_path.is_file():
-            try:
-                old = read_json(meta_path, "prepared.json")
-            except SpectralMeshError:
-                old = {}
-            why = mismatch(old.get("provenance") if isinstance(old, dict) else None, prov)
-            if why is None and not force and (out / FEATURES).is_file():
-                ok = True
-                return out
-            if not (overwrite or force):
-                raise SpectralMeshError(f"{out}: holds a prepared directory {why or 'that --force would recompute'}; "
-                                        "pass --overwrite to replace it, or choose another --out")
-            say(f"{out.name}: {why or 'recomputing (--force)'}, preparing again")
-        elif not overwrite:
-            od.check_empty(allowed=[staging.name])
+        data = _load_and_split(s, staging)
+        _cut_at_data(cut, data.ms, out / META, needs_basis)
+        if _reusable(s, od, _provenance(s, data, cut), staging):
+            ok = True
+            return out
         OutputDir(out, overwrite=True).check(list(_WRITES))  # a directory in a file's place: refused now
-        V = ms.vertices
-        frame = check_distinct(V, idx["train"], dataset, split_file)  # check_dataset's second half
-        k_choice = None
-        if auto:
-            ctx = _k_context(ms, split, idx, frame, bands_at, seed, solver, cache_dir, staging / "k-criterion", say)
-            choice = criterion.choose(ctx, k_options)
-            k = int(choice.k)
-            if not 1 <= k <= k_options["k_max"]:
-                raise SpectralMeshError(f"--k-criterion {criterion.name}: chose k = {k}, "
-                                        f"outside 1..{k_options['k_max']}")
-            bands = _bands_with_options(bands_at(k))
-            prov = provenance_of(ms, split, bands, k, seed, solver, k_choice=k_request)
-            k_choice = {"criterion": criterion.name, "options": k_options, "k": k, "reason": choice.reason,
-                        "line": f"k = {k} ({criterion.name} criterion): {choice.reason}", "curve": choice.curve}
+        frame = check_distinct(data.ms.vertices, data.idx["train"], s.dataset, data.split_file)  # check_dataset's second half
+        if cut.auto:
+            _choose_k(s, cut, data, frame, staging)
+        prov = _provenance(s, data, cut)
 
         steps = ["align", "basis", "fit", "features", "write"]
-        bar = tqdm(total=len(steps), desc="prepare", unit="step", disable=not progress)
-
+        bar = tqdm(total=len(steps), desc="prepare", unit="step", disable=not s.progress)
         step = bar.set_postfix_str
         step("align")  # the frame of check_distinct
         bar.update()
 
         step("basis")
-        t0 = time.perf_counter()
-        basis = None
-        k_computed = None
-        if needs_basis:
-            kmax = max(b.k_start for b in bands)
-            basis = load_or_compute_basis(frame.mean, ms.faces, k=kmax, method=solver, cache_dir=cache_dir)
-            k_computed = int(basis.U.shape[1])
-        t_basis = time.perf_counter() - t0
+        basis, k_computed, t_basis = _basis(s, cut, frame, data.ms.faces, needs_basis)
         bar.update()
 
-        def chunks(ids: np.ndarray) -> list[np.ndarray]:
-            return [ids[i:i + CHUNK] for i in range(0, len(ids), CHUNK)]
-
         def aligned(ids: np.ndarray):
-            return frame.align(np.asarray(V[ids]), mode="rigid")
+            return frame.align(np.asarray(data.ms.vertices[ids]), mode="rigid")
 
         # each chunk's band split / DR run on one BLAS thread per worker: the workers share the cores
-        with ThreadPoolExecutor(max_workers=workers) as pool, \
-                threadpool_limits(limits=1 if workers > 1 else None):
+        with ThreadPoolExecutor(max_workers=s.workers) as pool, \
+                threadpool_limits(limits=1 if s.workers > 1 else None):
             step("fit")
-            pipe = FeaturePipeline(bands, ms.faces, frame, basis).begin_fit()
-            for prepared in pool.map(lambda ids: pipe.prepare_fit(aligned(ids)[0]), chunks(idx["train"])):
-                pipe.fold_fit(prepared)  # in order: the statistics do not depend on the thread timing
-            pipe.end_fit()
+            pipe = _fit(pool, FeaturePipeline(cut.bands, data.ms.faces, frame, basis), data.idx["train"], aligned)
             bar.update()
 
             step("features")
-            N = ms.n_vertices
-            specs = {}
-            for s in SPLITS:
-                if len(idx[s]):
-                    specs[f"aligned/{s}"] = ("float64", (len(idx[s]), N, 3))
-                    for b in pipe.bands:
-                        specs[f"{b.name}/{s}"] = ("float32", (len(idx[s]), N, pipe.reps[b.name].channels))
-            for b in pipe.band_names:
-                specs[f"{b}/scale"] = ("float32", (N, pipe.reps[b].channels))
-                specs[f"{b}/offset"] = ("float32", (N, pipe.reps[b].channels))
-            feats_file = StreamingTensorFile(staging / FEATURES, specs)
-            poses = {}
-
-            def encode(job):
-                s, start, ids = job
-                A, pose = aligned(ids)
-                f = pipe.encode(A)
-                for b, x in f.items():
-                    if not np.isfinite(x).all():
-                        raise SpectralMeshError(f"{dataset}: the {b} band features of split {s!r} hold NaN or Inf "
-                                                "(degenerate mesh?)")
-                    feats_file[f"{b}/{s}"][start:start + len(ids)] = x
-                feats_file[f"aligned/{s}"][start:start + len(ids)] = A
-                return ids, pose
-
-            jobs = [(s, i, ids) for s in SPLITS for i, ids in zip(range(0, len(idx[s]), CHUNK), chunks(idx[s]))]
-            for ids, pose in pool.map(encode, jobs):
-                for j, i in enumerate(ids):
-                    poses[int(i)] = pose.take(j)
-            for b in pipe.band_names:
-                sc, of = pipe.affine(b)
-                feats_file[f"{b}/scale"][:] = sc
-                feats_file[f"{b}/offset"][:] = of
-            feats_file.close()
+            poses = _stream_features(s.dataset, pool, pipe, data, aligned, staging / FEATURES)
             bar.update()
 
         step("write")
-        od.mkdir()
-        remove_stale_temporaries(out)
-        meta_path.unlink(missing_ok=True)  # prepared.json is the commit point: written last
-        pipe.save(out)
-        os.replace(staging / FEATURES, out / FEATURES)
-        order = [poses[i] for i in range(len(ms))]
-        save_numpy(out / ALIGNMENT, {k2: np.concatenate([getattr(p_, k2) for p_ in order])
-                                     for k2 in ("rotations", "centroids", "scales", "relative_size")}
-                   | {"similarity": np.concatenate([p_.similarity for p_ in order]).astype(np.uint8)})
-        meta = {
-            "format": FORMAT,
-            "version": VERSION,
-            "key": digest(prov),
-            "provenance": prov,
-            "dataset": str(dataset),
-            "n_meshes": len(ms),
-            "n_vertices": ms.n_vertices,
-            "n_faces": int(len(ms.faces)),
-            "k": k if needs_basis else None,
-            "k_computed": k_computed,
-            "seed": seed,
-            "solver": solver,
-            "basis_seconds": t_basis,
-            "bands": [{"name": b.name, "representation": b.representation, "channels": pipe.reps[b.name].channels,
-                       "options": pipe.reps[b.name].config, "k_start": b.k_start, "k_stop": b.k_stop} for b in bands],
-            "splits": split,
-            "names": ms.names,
-            "frame": frame.to_dict(),
-            "warnings": list(ms.warnings),
-            **({"k_choice": k_choice} if k_choice is not None else {}),
-            "units": "model frame: aligned to the training mean, scaled into [-1,1]^3 (input units = cube units / frame.scale)",
-        }
-        write_json(meta_path, meta)
+        meta = _meta(s, cut, data, prov, pipe, frame, needs_basis, k_computed, t_basis)
+        _commit(od, staging, pipe, poses, len(data.ms), meta)
         bar.update()
         bar.close()
         ok = True
@@ -419,15 +331,233 @@ def _prepare(dataset, out, k, bands, seed, solver, cache_dir, force, progress, o
             out.rmdir()  # a refused prepare leaves no empty --out behind
 
 
-def load_prepared_meta(folder: str | Path) -> dict:
-    """prepared.json of a prepared directory, validated (:func:`spectralmesh.prepared.read_prepared_meta`)."""
-    from .prepared import read_prepared_meta
+def _resolve_bands(s: _Settings) -> _Cut:
+    """The bands and k of the arguments, checked before anything is read: a fixed k (positive, no
+    criterion options), k from the top edge of ``bands`` (``k=None``), or ``k="auto"`` with the
+    criterion's options checked and the two bands cut at 1 for now (:func:`bands_cut_at`)."""
+    from .spectral.k_criteria import DEFAULT_CRITERION, get_k_criterion, option_flag
 
-    return read_prepared_meta(folder)
+    k, bands, k_options = s.k, s.bands, s.k_options
+    from_bands = k is None and bands is not None  # k is the top edge of the given bands (prepare --bands)
+    if from_bands:
+        k = max([b.k_start for b in bands] + [1])
+    auto = isinstance(k, str) and k == "auto"
+    if not auto and (isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1):
+        raise SpectralMeshError(f"--k {k!r}: must be a positive integer or 'auto'")
+    if not auto and (s.k_criterion is not None or any(v is not None for v in (k_options or {}).values())):
+        given = "criterion" if s.k_criterion is not None else next(o for o, v in k_options.items() if v is not None)
+        raise SpectralMeshError(f"{option_flag(given)}: only with --k auto (k is fixed at {k})")
+    if not auto:
+        return _Cut(k=k, bands=list(bands) if bands is not None else BandSpec.default(k), from_bands=from_bands)
+    criterion = get_k_criterion(s.k_criterion or DEFAULT_CRITERION)
+    criterion.options(k_options, n_vertices=2 ** 62)  # bad values fail before the meshes are read
+    bands_at = bands_cut_at(bands)
+    # the cut is chosen once the data set is loaded (_choose_k)
+    return _Cut(k=k, bands=bands_at(1), from_bands=from_bands, criterion=criterion, bands_at=bands_at,
+                k_options=k_options)
 
 
-def load_aligned(folder: str | Path, split: str) -> np.ndarray:
-    """Ground-truth model-frame meshes of one split (:func:`spectralmesh.prepared.load_aligned`)."""
-    from .prepared import load_aligned as _load
+def _load_and_split(s: _Settings, staging: Path) -> _Data:
+    """The meshes of ``s.dataset`` (a folder or one file) read into a memory-mapped staging file,
+    and their split (:func:`~spectralmesh.data.splits.dataset_split`: :func:`check_dataset`'s first half)."""
+    from .data.meshset import MeshSet
+    from .data.splits import dataset_split
 
-    return _load(folder, split)
+    if Path(s.dataset).is_dir():
+        files = MeshSet.list_files(s.dataset)
+    elif Path(s.dataset).is_file():
+        files = [Path(s.dataset)]
+    else:
+        raise SpectralMeshError(f"{s.dataset}: no such file or directory")
+    staging.mkdir(parents=True, exist_ok=True)
+    ms = MeshSet.from_files(files, memmap=staging / "vertices.npy")
+    ms.source = str(s.dataset)
+    split, split_file = dataset_split(ms.names, s.dataset, s.seed)
+    index = {n: i for i, n in enumerate(ms.names)}
+    idx = {name: np.array([index[n] for n in split[name]], dtype=np.int64) for name in SPLITS}
+    return _Data(ms, split, split_file, idx)
+
+
+def _cut_at_data(cut: _Cut, ms, meta_path: Path, needs_basis: bool) -> None:
+    """``cut`` at the data set's vertex count: with ``k="auto"`` the criterion's options for it and,
+    until the criterion runs, the k recorded last time (the same data and criterion choose it again,
+    so the up-to-date check compares against it); every band edge must be below the vertex count."""
+    if cut.auto:
+        cut.k_options = cut.criterion.options(cut.k_options, ms.n_vertices)
+        cut.k_request = {"criterion": cut.criterion.name, **cut.k_options}
+        cut.k = min(_recorded_k(meta_path), cut.k_options["k_max"])
+        cut.bands = _bands_with_options(cut.bands_at(cut.k))
+    if needs_basis and max(b.k_start for b in cut.bands) >= ms.n_vertices:
+        edges = sorted(b.k_start for b in cut.bands if b.k_start > 0)
+        flag = f"--k {cut.k}" if len(edges) == 1 and not cut.from_bands else f"--bands {','.join(map(str, edges))}"
+        raise SpectralMeshError(f"{flag}: must be below the vertex count ({ms.n_vertices})")
+
+
+def _provenance(s: _Settings, data: _Data, cut: _Cut) -> dict:
+    """:func:`provenance_of` the call's data set, split and cut."""
+    return provenance_of(data.ms, data.split, cut.bands, cut.k, s.seed, s.solver, k_choice=cut.k_request)
+
+
+def _reusable(s: _Settings, od, prov: dict, staging: Path) -> bool:
+    """True when ``out`` already holds this preparation (same provenance, features written, no
+    ``force``). Otherwise an ``out`` holding another preparation needs ``overwrite`` or ``force``
+    (and is then said to be prepared again), and any other ``out`` must be empty unless ``overwrite``."""
+    from .io.files import read_json
+    from .provenance import mismatch
+
+    out = od.path
+    meta_path = out / META
+    if not meta_path.is_file():
+        if not s.overwrite:
+            od.check_empty(allowed=[staging.name])
+        return False
+    try:
+        old = read_json(meta_path, META)
+    except SpectralMeshError:
+        old = {}
+    why = mismatch(old.get("provenance") if isinstance(old, dict) else None, prov)
+    if why is None and not s.force and (out / FEATURES).is_file():
+        return True
+    if not (s.overwrite or s.force):
+        raise SpectralMeshError(f"{out}: holds a prepared directory {why or 'that --force would recompute'}; "
+                                "pass --overwrite to replace it, or choose another --out")
+    s.say(f"{out.name}: {why or 'recomputing (--force)'}, preparing again")
+    return False
+
+
+def _choose_k(s: _Settings, cut: _Cut, data: _Data, frame, staging: Path) -> None:
+    """``k="auto"``: the criterion's k (:mod:`spectralmesh.spectral.k_criteria`, on the training
+    split in ``frame``), the bands cut there and prepared.json's ``k_choice``, set on ``cut``."""
+    ctx = _k_context(data.ms, data.split, data.idx, frame, cut.bands_at, s.seed, s.solver, s.cache_dir,
+                     staging / "k-criterion", s.say)
+    choice = cut.criterion.choose(ctx, cut.k_options)
+    k = int(choice.k)
+    if not 1 <= k <= cut.k_options["k_max"]:
+        raise SpectralMeshError(f"--k-criterion {cut.criterion.name}: chose k = {k}, "
+                                f"outside 1..{cut.k_options['k_max']}")
+    cut.k = k
+    cut.bands = _bands_with_options(cut.bands_at(k))
+    name = cut.criterion.name
+    cut.k_choice = {"criterion": name, "options": cut.k_options, "k": k, "reason": choice.reason,
+                    "line": f"k = {k} ({name} criterion): {choice.reason}", "curve": choice.curve}
+
+
+def _basis(s: _Settings, cut: _Cut, frame, faces: np.ndarray, needs_basis: bool):
+    """(basis, its k, seconds): the first eigenpairs of the training mean (eq. 1) up to the highest
+    band edge, from the basis cache or computed; (None, None, seconds) when no band needs them."""
+    from .spectral import load_or_compute_basis
+
+    t0 = time.perf_counter()
+    basis = k_computed = None
+    if needs_basis:
+        basis = load_or_compute_basis(frame.mean, faces, k=max(b.k_start for b in cut.bands), method=s.solver,
+                                      cache_dir=s.cache_dir)
+        k_computed = int(basis.U.shape[1])
+    return basis, k_computed, time.perf_counter() - t0
+
+
+def _fit(pool, pipe: FeaturePipeline, train: np.ndarray, aligned) -> FeaturePipeline:
+    """``pipe``'s band representations fitted on the training meshes ``train``, chunk by chunk: each
+    chunk prepared on the ``pool``'s threads, folded in in order (the statistics do not depend on
+    the thread timing)."""
+    pipe = pipe.begin_fit()
+    for prepared in pool.map(lambda ids: pipe.prepare_fit(aligned(ids)[0]), _chunks(train)):
+        pipe.fold_fit(prepared)
+    pipe.end_fit()
+    return pipe
+
+
+def _stream_features(dataset, pool, pipe: FeaturePipeline, data: _Data, aligned, path: Path) -> dict:
+    """Write the features file (see :mod:`spectralmesh.prepared`) at ``path``: every split's aligned
+    meshes and band features (chunks encoded on the ``pool``'s threads, each written in place) and
+    each band's physical affine; returns the pose of every mesh by id. A feature that is NaN or
+    Inf is refused."""
+    from .io.tensors import StreamingTensorFile
+
+    N, idx = data.ms.n_vertices, data.idx
+    specs = {}
+    for s in SPLITS:
+        if len(idx[s]):
+            specs[f"aligned/{s}"] = ("float64", (len(idx[s]), N, 3))
+            for b in pipe.bands:
+                specs[f"{b.name}/{s}"] = ("float32", (len(idx[s]), N, pipe.reps[b.name].channels))
+    for b in pipe.band_names:
+        specs[f"{b}/scale"] = ("float32", (N, pipe.reps[b].channels))
+        specs[f"{b}/offset"] = ("float32", (N, pipe.reps[b].channels))
+    feats_file = StreamingTensorFile(path, specs)
+
+    def encode(job):
+        s, start, ids = job
+        A, pose = aligned(ids)
+        f = pipe.encode(A)
+        for b, x in f.items():
+            if not np.isfinite(x).all():
+                raise SpectralMeshError(f"{dataset}: the {b} band features of split {s!r} hold NaN or Inf "
+                                        "(degenerate mesh?)")
+            feats_file[f"{b}/{s}"][start:start + len(ids)] = x
+        feats_file[f"aligned/{s}"][start:start + len(ids)] = A
+        return ids, pose
+
+    poses = {}
+    jobs = [(s, i, ids) for s in SPLITS for i, ids in zip(range(0, len(idx[s]), CHUNK), _chunks(idx[s]))]
+    for ids, pose in pool.map(encode, jobs):
+        for j, i in enumerate(ids):
+            poses[int(i)] = pose.take(j)
+    for b in pipe.band_names:
+        sc, of = pipe.affine(b)
+        feats_file[f"{b}/scale"][:] = sc
+        feats_file[f"{b}/offset"][:] = of
+    feats_file.close()
+    return poses
+
+
+def _meta(s: _Settings, cut: _Cut, data: _Data, prov: dict, pipe: FeaturePipeline, frame, needs_basis: bool,
+          k_computed: int | None, t_basis: float) -> dict:
+    """The content of prepared.json (fields: :mod:`spectralmesh.prepared`)."""
+    from .provenance import digest
+
+    ms = data.ms
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "key": digest(prov),
+        "provenance": prov,
+        "dataset": str(s.dataset),
+        "n_meshes": len(ms),
+        "n_vertices": ms.n_vertices,
+        "n_faces": int(len(ms.faces)),
+        "k": cut.k if needs_basis else None,
+        "k_computed": k_computed,
+        "seed": s.seed,
+        "solver": s.solver,
+        "basis_seconds": t_basis,
+        "bands": [{"name": b.name, "representation": b.representation, "channels": pipe.reps[b.name].channels,
+                   "options": pipe.reps[b.name].config, "k_start": b.k_start, "k_stop": b.k_stop} for b in cut.bands],
+        "splits": data.split,
+        "names": ms.names,
+        "frame": frame.to_dict(),
+        "warnings": list(ms.warnings),
+        **({"k_choice": cut.k_choice} if cut.k_choice is not None else {}),
+        "units": "model frame: aligned to the training mean, scaled into [-1,1]^3 (input units = cube units / frame.scale)",
+    }
+
+
+def _commit(od, staging: Path, pipe: FeaturePipeline, poses: dict, n_meshes: int, meta: dict) -> None:
+    """Move the staged preparation into ``od``'s folder: the pipeline, the features, the poses in
+    mesh order, and prepared.json, the commit point, written last (removed first)."""
+    import os
+
+    from .io.files import remove_stale_temporaries, write_json
+    from .io.tensors import save_numpy
+
+    out = od.path
+    od.mkdir()
+    remove_stale_temporaries(out)
+    (out / META).unlink(missing_ok=True)
+    pipe.save(out)
+    os.replace(staging / FEATURES, out / FEATURES)
+    order = [poses[i] for i in range(n_meshes)]
+    save_numpy(out / ALIGNMENT, {key: np.concatenate([getattr(p, key) for p in order])
+                                 for key in ("rotations", "centroids", "scales", "relative_size")}
+               | {"similarity": np.concatenate([p.similarity for p in order]).astype(np.uint8)})
+    write_json(out / META, meta)

@@ -19,18 +19,18 @@ from pathlib import Path
 
 import numpy as np
 
+from .data.splits import SPLITS  # noqa: F401  (the one split list, read by train.data and prepare)
 from .errors import SpectralMeshError
+from .features import TEMPLATE  # noqa: F401  (the prepared directory holds the pipeline's files)
 from .io.files import read_json
 from .io.schema import field, list_of, one_of, positive
 
 FORMAT = "spectralmesh-prepared"
 VERSION = 2
 SUPPORTED_VERSIONS = (1, 2)
-SPLITS = ("train", "val", "test")
 META = "prepared.json"
 FEATURES = "features.safetensors"
 ALIGNMENT = "alignment.safetensors"
-TEMPLATE = "template.safetensors"
 
 
 def read_prepared_meta(path: str | Path) -> dict:
@@ -71,6 +71,22 @@ def load_aligned(folder: str | Path, split: str) -> np.ndarray:
         if key not in f.keys():
             raise SpectralMeshError(f"{folder / FEATURES}: no meshes in split {split!r}")
         return f.get(key)
+
+
+def load_prepared_split(folder: str | Path, split: str) -> np.ndarray:
+    """:func:`load_aligned` as float64: the model-frame meshes (B,N,3) of one split, what the
+    studio's picker and ``spectralmesh export``'s measurement read from a model's prepared copy."""
+    return np.asarray(load_aligned(folder, split), dtype=np.float64)
+
+
+def prepared_dir_of(model) -> Path | None:
+    """The prepared directory a model was trained on (its ``config.json: training.prepared``, for a
+    :class:`~spectralmesh.apps.model.MeshModel` ``model.net.config``), or None when none is recorded."""
+    try:
+        p = model.net.config["training"]["prepared"]
+    except (AttributeError, KeyError, TypeError):
+        return None
+    return Path(p) if isinstance(p, str) and p else None
 
 
 def split_names(folder: str | Path, split: str) -> list[str]:

@@ -16,7 +16,7 @@ from spectralmesh.cli import main
 from spectralmesh.data.meshset import MeshSet
 from spectralmesh.errors import SpectralMeshError
 from spectralmesh.io import read_mesh, write_mesh
-from spectralmesh.prepare import load_aligned
+from spectralmesh.prepared import load_aligned
 
 
 def test_align_unalign_round_trip(model_g1, tiny_models):

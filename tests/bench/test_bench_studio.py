@@ -16,13 +16,13 @@ def test_run_idle_runs_the_skipped_decoders_and_decodes_the_same(tiny_models):
             if dec.blocks[-1].res.mix is not None:
                 dec.blocks[-1].res.mix.zero_()
     skipped = net.skip_idle()
-    assert sorted(skipped["decoders"]) == sorted(net.band_names) and net._idle_decoders
+    assert sorted(skipped["decoders"]) == sorted(net.band_names) and net._skip_idle
     codes = {b: np.random.default_rng(0).standard_normal((2, *v.shape[1:])) for b, v in
              model.encode(np.asarray(model.pipeline.mean)[None]).items()}
     idle = model.decode_features(codes)
-    assert run_idle_paths(model, False) is model and net._idle_decoders  # off: nothing changes
+    assert run_idle_paths(model, False) is model and net._skip_idle  # off: nothing changes
     run_idle_paths(model, True)
-    assert not net._idle_decoders and not net._idle_encoders
+    assert not net._skip_idle
     ran = model.decode_features(codes)
     for b in idle:
         np.testing.assert_allclose(ran[b], idle[b], rtol=0, atol=1e-6)
@@ -35,8 +35,8 @@ def test_moves_from_a_client_process_and_a_client_thread(model_g0, tmp_path):
 
     pytest.importorskip("viser")
     from spectralmesh.bench.studio import _moves
-    from spectralmesh.workflows.studio import Studio
-    from spectralmesh.workflows.studio_state import StudioState
+    from spectralmesh.studio.server import Studio
+    from spectralmesh.studio.state import StudioState
 
     st = StudioState(model_g0, out=tmp_path / "exports")
     studio = Studio(st, port=0)

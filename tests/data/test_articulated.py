@@ -108,10 +108,10 @@ def test_creases_follow_the_joint_angle_and_stay_on_their_finger():
 
 def test_palmar_creases_lie_on_the_palm_side():
     from spectralmesh.data.creases import part_detail
-    from spectralmesh.data.detail import batched_vertex_normals
+    from spectralmesh.geometry.normals import vertex_normals
 
     det = part_detail("hand")
-    n = batched_vertex_normals(det.template, det.faces)
+    n = vertex_normals(det.template, det.faces)
     palm = np.array([-1.0, 0.0, 0.0])  # anny's right hand: fingers +y, thumb +z, palm facing -x
     for cr, ids, g in zip(det.creases.spec.creases, det.creases.support, det.creases.profiles):
         side = n[ids] @ palm

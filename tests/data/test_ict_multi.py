@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from spectralmesh.data import ict_multi as im
-from spectralmesh.data.detail import FAMILIES, FAMILY_NAMES, batched_vertex_normals
+from spectralmesh.data.detail import FAMILIES, FAMILY_NAMES
 from spectralmesh.errors import SpectralMeshError
+from spectralmesh.geometry.normals import vertex_normals
 from testkit import folder_digest
 
 
@@ -164,12 +165,12 @@ def test_swap_detail_and_shape_only(ict_root):
     S, D, _ = im.synthesize_parts(f, src=ict_root)
     assert np.allclose(S_sw, S[:2], rtol=0, atol=1e-12)
     h = im.detail_heights(f, src=ict_root)
-    n0 = batched_vertex_normals(S[0], F)
+    n0 = vertex_normals(S[0], F)
     assert np.allclose(D_sw[0], h[3][:, None] * n0, atol=1e-12)
     assert not np.allclose(D_sw[0], D[0])
     # shape_only == detail=False; the detail is along the normals of the shape
     assert np.array_equal(im.synthesize(im.shape_only(f), src=ict_root)[0], im.synthesize(f, src=ict_root, detail=False)[0])
-    assert np.allclose(np.cross(D[1], batched_vertex_normals(S[1], F)), 0, atol=1e-12)
+    assert np.allclose(np.cross(D[1], vertex_normals(S[1], F)), 0, atol=1e-12)
     assert np.allclose(P, S + D)
 
 
@@ -212,11 +213,9 @@ def test_pores_are_seeded_and_scaled(ict_root):
     assert np.all(a[:, mask == 0] == 0) and np.mean(mask[9409:] == 0) > 0.7 and mask.max() <= 1
 
 
-def test_batched_normals_match_render_normals(ict_root):
-    from spectralmesh.render import vertex_normals
-
+def test_normals_of_a_stack_match_one_mesh_at_a_time(ict_root):
     S, F = im.synthesize(im.sample_factors(3, seed=0), src=ict_root, detail=False)
-    nb = batched_vertex_normals(S, F)
+    nb = vertex_normals(S, F)
     for b in range(3):
         assert np.allclose(nb[b], vertex_normals(S[b], F), atol=1e-12)
 

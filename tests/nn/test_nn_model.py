@@ -324,12 +324,22 @@ def test_skip_idle_is_exact_at_the_start_and_off_once_the_graph_path_moves(hier)
         assert torch.equal(out2[b], out3[b])
     assert not torch.equal(out2["high"], out0["high"])
     model.skip_idle()
+    from spectralmesh.nn.inference import inference_cache
+
+    inference_cache(model)  # as MeshModel.load: the constant is made once per weight state
     calls = []
     model.decoders["low"].register_forward_hook(lambda *a: calls.append(1))
     zin = torch.zeros(2, *model.latent_shape)
     with torch.no_grad():
         model._run_decoder("low", zin)
-        assert calls == []  # eval: the idle decoder is not run
+        assert calls == [1]  # the constant, made once
+        calls.clear()
+        model._run_decoder("low", zin)
+        assert calls == []  # eval: the idle decoder is not run again
+        model.decoders["low"].blocks[-1].conv.basis.add_(0.0)  # an in-place write: a new weight state
+        model._run_decoder("low", zin)
+        assert calls == [1]  # made again for the new state
+        calls.clear()
         model.train()  # training never skips: the cached constant would be stale after a step
         model._run_decoder("low", zin)
     assert calls == [1]

@@ -7,10 +7,10 @@ import torch
 import trimesh
 
 import nn_reference as ref
+from spectralmesh.geometry.normals import vertex_normals
 from spectralmesh.nn.hierarchy import build_hierarchy
 from spectralmesh.nn.spiral import (SpiralConv, dilate, graph_spirals, hierarchy_spirals, level_vertex_ids,
-                                    mesh_edges, mesh_spirals, pad_spirals, spiral_starts, vertex_fans,
-                                    vertex_normals)
+                                    mesh_edges, mesh_spirals, pad_spirals, spiral_starts, vertex_fans)
 
 
 

@@ -8,8 +8,8 @@ import trimesh
 
 import nn_reference as ref
 from spectralmesh.nn.hierarchy import build_hierarchy
-from spectralmesh.nn.vcconv import (DownBlock, ResidualDown, ResidualUp, UpBlock, VCConv, VCConvTranspose,
-                                    gather_rows, inference_cache)
+from spectralmesh.nn.inference import inference_cache
+from spectralmesh.nn.vcconv import DownBlock, ResidualDown, ResidualUp, UpBlock, VCConv, VCConvTranspose, gather_rows
 
 TOL = dict(rtol=1e-8, atol=1e-8)
 
@@ -163,10 +163,10 @@ def test_weight_only_values_are_cached_at_inference_and_follow_every_weight_chan
         assert inference_cache(blk) == 2
         with torch.no_grad():
             first = blk(x)
-            assert blk.conv._frozen and blk.res._frozen  # filled by the first inference
-            cached = {k: v[0] for k, v in blk.conv._frozen.items()}
+            assert len(blk.conv._frozen) and len(blk.res._frozen)  # filled by the first inference
+            cached = blk.conv._frozen.states()
             assert torch.equal(blk(x), first)
-            assert {k: v[0] for k, v in blk.conv._frozen.items()} == cached  # reused, not rebuilt
+            assert blk.conv._frozen.states() == cached  # reused, not rebuilt
         with torch.enable_grad():  # what records gradients computes afresh, cache or not
             assert torch.equal(blk(x), first)
         for change in ("step", "load", "edit"):
@@ -190,6 +190,55 @@ def test_weight_only_values_are_cached_at_inference_and_follow_every_weight_chan
             assert torch.equal(got, fresh.detach()), change
             assert not torch.equal(got, first), change
             first = got
+
+
+def test_a_dtype_change_or_an_in_place_update_makes_every_kept_value_new(small_hierarchy):
+    """The one rule of spectralmesh.nn.inference: every kept value (pair coefficients, residual
+    weights, sparse scatter and weight matrices, folded kernels) is rebuilt after ``.to(dtype)``
+    (float64 -> float32 -> float64), after new tensors of the same dtype (what ``.to(device)``
+    makes), and after an in-place weight update: each result equals a fresh module's."""
+    lv = small_hierarchy.levels[1]
+    torch.manual_seed(0)
+    blk = _randomise(UpBlock(lv, 5, 3, activation=False, n_basis=6)).double().eval()
+    z = torch.randn(lv.n_out, 2, 5, dtype=torch.float64)  # a few meshes: folded kernels, sparse sums
+
+    def fresh_output(x):
+        twin = UpBlock(lv, 5, 3, activation=False, n_basis=6).to(x.dtype).eval()
+        twin.load_state_dict(blk.state_dict())
+        inference_cache(twin)  # an empty cache: everything made now
+        with torch.no_grad():
+            return twin(x)
+
+    def states():
+        return {**blk.conv._frozen.states(), **{f"res {k}": v for k, v in blk.res._frozen.states().items()}}
+
+    def check(x, what, rebuilt):
+        """The output equals a fresh module's; the kept values named by ``rebuilt`` were made anew."""
+        before = states()
+        with torch.no_grad():
+            got = blk(x)
+        assert torch.equal(got, fresh_output(x)), what
+        after = states()
+        assert [k for k in before if rebuilt(k) and after[k] == before[k]] == [], what
+        return got
+
+    inference_cache(blk)
+    with torch.no_grad():
+        blk(z)
+    assert {"coeff0", "scatter torch.float64", "folded", "res weights"} <= set(states())
+
+    def weights_made(k):  # the scatter matrix is made from the (integer) pair lists alone: no dtype to change
+        return not k.startswith("scatter")
+
+    blk.float()
+    assert check(z.float(), "to float32", weights_made).dtype == torch.float32
+    blk.double()
+    assert check(z, "back to float64", weights_made).dtype == torch.float64
+    blk._apply(lambda t: t.clone())  # new tensors everywhere (what .to(device) makes), same values
+    check(z, "new tensors", lambda k: "float32" not in k)  # (the float32 entries wait, unused, for their next use)
+    with torch.no_grad():
+        blk.conv.basis.mul_(-0.5)  # in place: its version counter alone changes
+    check(z, "in-place update", lambda k: k == "folded")
 
 
 @pytest.mark.parametrize("batch", [1, 3, 5])

@@ -7,11 +7,12 @@ import pytest
 from safetensors.numpy import load_file
 
 from spectralmesh.features import BandSpec, FeaturePipeline
-from spectralmesh.prepare import load_aligned, load_prepared_meta, prepare
+from spectralmesh.prepare import prepare
+from spectralmesh.prepared import load_aligned, read_prepared_meta
 
 
 def test_layout_and_contract(prepared20):
-    meta = load_prepared_meta(prepared20)
+    meta = read_prepared_meta(prepared20)
     assert [b["name"] for b in meta["bands"]] == ["high", "low"]
     assert [b["channels"] for b in meta["bands"]] == [9, 3]
     assert sum(len(v) for v in meta["splits"].values()) == 20
@@ -162,7 +163,7 @@ def test_three_bands_prepared_and_round_trip(ict_dataset20, tmp_path):
     out = tmp_path / "p3"
     assert main(["prepare", str(ict_dataset20), "--bands", "20,100", "--band-repr", "mid=euclidean",
                  "--out", str(out), "--quiet"]) == 0
-    meta = load_prepared_meta(out)
+    meta = read_prepared_meta(out)
     assert [(b["name"], b["representation"], b["k_start"], b["k_stop"]) for b in meta["bands"]] == [
         ("high", "euclidean_std", 100, None), ("mid", "euclidean", 20, 100), ("low", "euclidean_std", 0, 20)]
     pipe = FeaturePipeline.load(out)

@@ -3,11 +3,10 @@ import warnings
 
 import numpy as np
 import pytest
-import trimesh
 
 from spectralmesh.data.ict import load_template
 from spectralmesh.render import (
-    Framing, VIEWS, pyrender_available, render_mesh, render_numpy, resolve_backend, vertex_normals,
+    Framing, VIEWS, pyrender_available, render_mesh, render_numpy, resolve_backend,
 )
 from spectralmesh.errors import SpectralMeshError
 from spectralmesh.render import backends as B
@@ -110,13 +109,6 @@ def test_backends_share_the_camera(head):
     b = foreground(render_mesh(V, F, framing=fr, size=SIZE, backend="pyrender"))
     iou = (a & b).sum() / (a | b).sum()
     assert iou > 0.97
-
-
-def test_vertex_normals_of_sphere_are_radial():
-    s = trimesh.creation.icosphere(subdivisions=3)
-    n = vertex_normals(s.vertices, s.faces)
-    radial = s.vertices / np.linalg.norm(s.vertices, axis=1, keepdims=True)
-    assert np.einsum("ij,ij->i", n, radial).min() > 0.999
 
 
 def test_colors_and_uint8_colors(head):

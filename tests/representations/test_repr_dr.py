@@ -293,7 +293,8 @@ def test_dr_norm_on_ict_heads(ict_head, ict_faces20):
     Z = rep.fit_encode(P, V, F)
     assert Z.min() >= -1 - 1e-12 and Z.max() <= 1 + 1e-12
     raw = rep.solver.features(P)
-    np.testing.assert_allclose(rep.to_physical(Z), raw, rtol=0, atol=1e-14 * np.abs(raw).max())
+    scale, offset = rep.physical_affine()
+    np.testing.assert_allclose(Z * scale + offset, raw, rtol=0, atol=1e-14 * np.abs(raw).max())
     np.testing.assert_allclose(rep.decode(Z), rep.solver.positions(raw), atol=1e-10)
 
 

@@ -91,7 +91,8 @@ def test_dr_norm_training_range(data):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_physical_affine(data, name):
-    """to_physical(encode(P)) is the raw physical feature: absolute positions or raw DR features."""
+    """encode(P) * scale + offset (denorm / destd of eq. 7-8) is the raw physical feature: absolute
+    positions or raw DR features."""
     V, F, P = data
     rep = get_representation(name).fit(P, V, F)
     scale, offset = rep.physical_affine()
@@ -104,18 +105,14 @@ def test_physical_affine(data, name):
         np.testing.assert_allclose(phys, P, atol=1e-14)
     else:
         np.testing.assert_allclose(phys, DRSolver(V, F).features(P), atol=1e-14)
-    np.testing.assert_allclose(rep.from_physical(rep.to_physical(Fe)), Fe, atol=1e-12)
-    # eq. 7-8: the L1 loss in physical space is |scale * (out - target)|
-    out = Fe + 0.01
-    np.testing.assert_allclose(np.abs(rep.to_physical(out) - rep.to_physical(Fe)), np.abs(scale * (out - Fe)),
-                               atol=1e-13)
 
 
 def test_euclidean_relative(data):
     V, F, P = data
     rep = get_representation("euclidean", relative=True).fit(P, V, F)
     np.testing.assert_allclose(rep.encode(P), P - V)
-    np.testing.assert_allclose(rep.to_physical(rep.encode(P)), P, atol=1e-15)
+    scale, offset = rep.physical_affine()
+    np.testing.assert_allclose(rep.encode(P) * scale + offset, P, atol=1e-15)
 
 
 def test_euclidean_std_statistics(data):

@@ -11,7 +11,8 @@ from spectralmesh.errors import SpectralMeshError
 from spectralmesh.io import write_mesh
 import scipy.linalg as la
 
-from spectralmesh.spectral import SpectralBasis, energy_below_k, laplace_operators, plot_eigenvalues, plot_energy
+from spectralmesh.spectral import SpectralBasis, energy_below_k, laplace_operators
+from spectralmesh.workflows.spectrum import plot_eigenvalues, plot_energy
 from spectralmesh.spectral.energy import deformations_from_mean
 
 from .conftest import icosphere
@@ -81,7 +82,7 @@ def test_spectrum_command(tmp_path, ellipsoid, capsys):
 def test_spectrum_of_a_three_band_folder_marks_every_edge(three_band, tmp_path):
     """``spectrum PREPARED`` of a three-band directory: both edges (10, 50) in the summary and the
     energy at each read from the same curve."""
-    from spectralmesh.spectral.energy import spectrum_folder
+    from spectralmesh.workflows.spectrum import spectrum_folder
 
     s = spectrum_folder(three_band["prep"], tmp_path / "s")
     assert s["band_edges"] == [10, 50] and s["k_chosen"] == 50 and (tmp_path / "s" / "energy.png").is_file()

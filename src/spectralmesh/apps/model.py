@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from ..errors import SpectralMeshError
-from ..features import FeaturePipeline
+from ..features import PIPELINE, FeaturePipeline
 from ..geometry.alignment import Pose
 
 __all__ = ["MeshModel", "Pose", "STRAY_FACTOR"]
@@ -53,7 +53,9 @@ def _check_bands_match(path: Path, net, pipe: FeaturePipeline) -> None:
     """The network's bands (config.json) must be the prepared pipeline's, in its order, with its
     representations and channel counts: each decoder reads the code Z = [Z_0 | Z_1 | ...] in that
     order (section 4.2), so swapped bands load but decode garbage."""
-    cfg, pj = path / "config.json", Path(net.prepared_dir) / "pipeline.json"
+    from ..train.artefact import CONFIG
+
+    cfg, pj = path / CONFIG, Path(net.prepared_dir) / PIPELINE
     mine, theirs = [b.name for b in net.band_specs], pipe.band_names
     if mine != theirs:
         raise SpectralMeshError(f"{cfg}: model bands {mine} do not match {theirs} of the model's prepared pipeline "
@@ -91,14 +93,15 @@ def check_folder_agrees(path: Path, net, pipe: FeaturePipeline) -> dict | None:
     and no other, each of the band's code size. A disagreement names both files. Returns the code
     statistics (None for a model from before them)."""
     from ..io.files import read_json
-    from ..train.artefact import read_code_stats
+    from ..prepared import META
+    from ..train.artefact import CODES, CONFIG, read_code_stats
 
-    cfg, pdir = path / "config.json", Path(net.prepared_dir)
-    pj, meta = pdir / "pipeline.json", pdir / "prepared.json"
+    cfg, pdir = path / CONFIG, Path(net.prepared_dir)
+    pj, meta = pdir / PIPELINE, pdir / META
     mine = [(b.name, b.representation, b.k_start, b.k_stop) for b in pipe.bands]
     others = []
     if meta.is_file():
-        doc = read_json(meta, "prepared.json")
+        doc = read_json(meta, META)
         others.append((meta, _table_of(doc.get("bands", []) if isinstance(doc, dict) else [])))
     data = net.config.get("data")
     if isinstance(data, dict) and isinstance(data.get("bands"), list):
@@ -107,7 +110,7 @@ def check_folder_agrees(path: Path, net, pipe: FeaturePipeline) -> dict | None:
         if theirs is not None and theirs != mine:
             raise SpectralMeshError(f"{pj}: bands {_band_words(mine)} disagree with {where}: {_band_words(theirs)} "
                                     "(a model directory holds one model: retrain, or restore the file)")
-    codes = path / "codes.safetensors"
+    codes = path / CODES
     stats = read_code_stats(path)
     if stats is None:
         return  # a model from before the code statistics: sample draws from the prior
@@ -143,7 +146,7 @@ class MeshModel:
 
     @classmethod
     def load(cls, path: str | Path, device: str = "cpu") -> "MeshModel":
-        from ..nn.vcconv import inference_cache
+        from ..nn.inference import inference_cache
         from ..train import load_model
 
         path = Path(path)

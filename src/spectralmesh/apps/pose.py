@@ -48,9 +48,11 @@ MLP_STEPS, MLP_LR, MLP_BATCH, MLP_CHECKS = 12000, 1e-3, 64, 120
 
 def model_digest(model_path: str | Path) -> str:
     """A digest of a model's config.json and weights: a pose map refuses a model that changed."""
+    from ..train.artefact import CODES, CONFIG, WEIGHTS
+
     p = Path(model_path)
     h = hashlib.sha256()
-    for name in ("config.json", "weights.safetensors", "codes.safetensors"):
+    for name in (CONFIG, WEIGHTS, CODES):
         f = p / name
         if f.is_file():
             h.update(name.encode())

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..spectral.bands import DEFAULT_K
 from .common import record
 
 
@@ -45,7 +46,7 @@ def add_arguments(p) -> None:
     p.add_argument("--sizes", default="300,1000", help="set sizes to generate (comma separated)")
     p.add_argument("--repeats", type=int, default=1, help="timed generations per size (median)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--k", type=int, default=500)
+    p.add_argument("--k", type=int, default=DEFAULT_K)
     p.add_argument("--measure-n", type=int, default=300, help="meshes of the set measured for the band figures")
     p.add_argument("--no-energy", action="store_true", help="skip the band-energy figures")
     p.add_argument("--tmp", default=None, help="folder for the temporary sets (default: the system's)")
@@ -141,9 +142,9 @@ def run(args) -> list[dict]:
             H[:, ids] = h
             parts[fam.name] = H
         parts["pores"] = tmpl.pore_heights(f.pore_seed, f.pore_amplitude)
-        from ..data.detail import batched_vertex_normals
+        from ..geometry.normals import vertex_normals
 
-        normals = batched_vertex_normals(S, F)
+        normals = vertex_normals(S, F)
         for name, H in parts.items():
             hi, tot = im.energy_above_k(H[..., None] * normals, basis)
             recs.append(record("detail part", name, N, None, 1, k=k, meshes=f.n, share_above_k=round(hi / tot, 5),
@@ -189,6 +190,8 @@ def run(args) -> list[dict]:
                                corr_age_mean_amplitude=round(float(np.corrcoef(g.age, amp)[0, 1]), 4)))
     if args.figure:
         t = time.perf_counter()
-        im.render_detail_figure(args.figure, seed=args.seed)
+        from ..workflows.figures import render_detail_figure
+
+        render_detail_figure(args.figure, seed=args.seed)
         recs.append(record("figure", str(args.figure), N, time.perf_counter() - t, 1))
     return recs

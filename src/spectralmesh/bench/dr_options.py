@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..spectral.bands import DEFAULT_K
 from .common import record, time_it
 
 CONFIGS = {
@@ -39,7 +40,7 @@ QUICK = {"n": 6, "k": 30}
 
 def add_arguments(p) -> None:
     p.add_argument("--n", type=int, default=40, help="ICT heads (default 40: 30 fit the frame, 10 are tested)")
-    p.add_argument("--k", type=int, default=500)
+    p.add_argument("--k", type=int, default=DEFAULT_K)
     p.add_argument("--seed", type=int, default=0)
 
 

@@ -15,6 +15,7 @@ import threading
 import time
 from pathlib import Path
 
+from ..spectral.bands import DEFAULT_K
 from .common import record
 
 
@@ -27,7 +28,7 @@ def add_arguments(p) -> None:
     p.add_argument("--root", default="runs/bench_prepare",
                    help="where the data sets and outputs go (kept; --quick: a temporary folder)")
     p.add_argument("--steps", type=int, default=20, help="training steps measured after each prepare")
-    p.add_argument("--k", type=int, default=500)
+    p.add_argument("--k", type=int, default=DEFAULT_K)
 
 
 def _rss_anon_kb(pid: int) -> int:

@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 
+from ..spectral.bands import DEFAULT_K
 from .common import peak_mb, record, time_it
 
 
@@ -28,7 +29,7 @@ QUICK = {"k": 30, "meshes": "head", "repeats": 1, "no_dense": True, "batch": 2,
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--k", type=int, default=500)
+    p.add_argument("--k", type=int, default=DEFAULT_K)
     p.add_argument("--meshes", default="head,full", help="ICT regions to run (head, full, face, narrow)")
     p.add_argument("--solvers", default="rational,eigsh")
     p.add_argument("--repeats", type=int, default=3, help="timed runs of the fast parts (median)")

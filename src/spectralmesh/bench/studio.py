@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SpectralMeshError
+from ..spectral.bands import DEFAULT_K
 from .common import record, time_it
 
 DEFAULT_MODEL = "runs/demo/model_gamma1"
@@ -38,7 +39,7 @@ ALL = {"make_model": True}
 #: options naming files this benchmark reads (never its --json output: cli.bench.json_output)
 INPUTS = ("model",)
 #: the model --make-model trains: (ICT heads, k, preset, epochs), normally and with --quick
-MADE_MODEL = {False: (30, 500, "quick", 3), True: (8, 30, "tiny", 1)}
+MADE_MODEL = {False: (30, DEFAULT_K, "quick", 3), True: (8, 30, "tiny", 1)}
 #: where the page client of the ``move`` measurement runs
 CLIENTS = ("process", "thread")
 MESH_NODE = "/studio/mesh"
@@ -304,8 +305,8 @@ def _run(args, model_dir) -> list[dict]:
     from ..apps.model import MeshModel
     from ..spectral import BandSplitter
     from ..spectral.threads import numpy_blas_threads
-    from ..workflows.studio import Studio
-    from ..workflows.studio_state import StudioState
+    from ..studio.server import Studio
+    from ..studio.state import StudioState
 
     recs: list[dict] = []
     run_idle = bool(getattr(args, "run_idle", False))

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 
+from ..spectral.bands import DEFAULT_K
 from .options import add_overwrite, nonneg_int, positive_int, signed_unit_float
 
 
@@ -34,9 +35,9 @@ def register(dsub: argparse._SubParsersAction) -> None:
                    help="correlation of the detail amplitude with the identity's 'age' direction, in [-1, 1] "
                         "(default 0: detail independent of shape)")
     m.add_argument("--no-pores", action="store_true", help="wrinkles only, no fine pore noise")
-    m.add_argument("--shape-k", type=nonneg_int, default=500,
+    m.add_argument("--shape-k", type=nonneg_int, default=DEFAULT_K,
                    help="low-pass the ICT identity/expression deltas to this many eigenvectors of the neutral "
-                        "head (default 500, the band cut; 0: ICT as shipped)")
+                        f"head (default {DEFAULT_K}, the band cut; 0: ICT as shipped)")
     m.add_argument("--out", required=True, help="output folder (must be empty, or a data set with --overwrite)")
     m.add_argument("--quiet", action="store_true")
     add_overwrite(m)

@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..spectral.bands import DEFAULT_K
 from .options import nonneg_int, positive_int
 
 
@@ -28,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p.add_argument("--n", type=positive_int, default=300)
     p.add_argument("--seed", type=nonneg_int, default=0)
-    p.add_argument("--k", type=positive_int, default=500)
+    p.add_argument("--k", type=positive_int, default=DEFAULT_K)
     p.add_argument("--preset", default="quick", choices=sorted(PRESETS))
     p.add_argument("--epochs", type=nonneg_int, default=None, help="override the preset's epochs")
     p.add_argument("--src", default=None, help="ICT-FaceKit folder (default: $SPECTRALMESH_ICT or ../shared/ict-facekit)")

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ..spectral.bands import DEFAULT_K
 from .options import add_overwrite, add_threads, nonneg_int, positive_int
 
 
@@ -45,7 +46,7 @@ def _evaluate(args) -> int:
             from ..errors import SpectralMeshError
 
             raise SpectralMeshError(f"{flag}: only with --ks or --bands")
-    args.k = 500 if args.k is None else args.k
+    args.k = DEFAULT_K if args.k is None else args.k
 
     from ..workflows.evaluate import TABLE2_VARIANTS
 
@@ -80,7 +81,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p.add_argument("--preset", default="quick", choices=sorted(PRESETS))
     p.add_argument("--epochs", type=nonneg_int, default=None, help="override the preset's epochs")
-    p.add_argument("--k", type=positive_int, default=None, help="the band cut of the two-band variants (default 500)")
+    p.add_argument("--k", type=positive_int, default=None,
+                   help=f"the band cut of the two-band variants (default {DEFAULT_K})")
     from .prepare import band_edges
 
     p.add_argument("--ks", type=band_edges, default=None, metavar="K1,K2,...",

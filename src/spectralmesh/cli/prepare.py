@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from ..spectral.bands import DEFAULT_K
 from .options import add_overwrite, finite_float, name_value_pairs, nonneg_int, positive_int
 
 
@@ -65,7 +66,7 @@ def bands_of(args):
     if args.k == "auto":
         edges = [1]  # with --k auto prepare moves the cut to the chosen k
     else:
-        edges = args.bands if args.bands is not None else [args.k if args.k is not None else 500]
+        edges = args.bands if args.bands is not None else [args.k if args.k is not None else DEFAULT_K]
     reps = dict(args.band_repr or {})
     names = BandSpec.names_for(len(edges) + 1)
     for band in ("low", "high"):
@@ -90,7 +91,7 @@ def _prepare(args) -> int:
 
     bands = bands_of(args)
     if args.bands is None and args.k is None:
-        args.k = 500
+        args.k = DEFAULT_K
     elif args.bands is not None:
         args.k = None  # prepare takes k from the band edges (and names --bands in its messages)
     t0 = time.perf_counter()
@@ -114,7 +115,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("dataset", help="folder of registered .obj/.ply meshes (split.json used if present)")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--k", type=k_value, default=None,
-                   help="eigenvectors in the low band (default 500), or 'auto': chosen from the data by --k-criterion "
+                   help=f"eigenvectors in the low band (default {DEFAULT_K}), or 'auto': chosen from the data by --k-criterion "
                         "and recorded in prepared.json (k_choice)")
     p.add_argument("--bands", type=band_edges, default=None, metavar="EDGES",
                    help="more than two bands (paper section 8): ascending band edges in eigenvectors, e.g. 60,500 "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from ..spectral.bands import DEFAULT_K
 from .options import add_overwrite, add_threads, finite_float, nonneg_int, positive_int
 
 
@@ -23,7 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("mesh", nargs="+", metavar="MESH_OR_FOLDER",
                    help="mesh file (.obj/.ply); the basis is computed on the first; several files also "
                         "form the data set for the energy plot; or one folder (prepared or of meshes)")
-    p.add_argument("--k", type=positive_int, default=500, help="number of eigenpairs (default 500)")
+    p.add_argument("--k", type=positive_int, default=DEFAULT_K, help=f"number of eigenpairs (default {DEFAULT_K})")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--dataset", nargs="+", metavar="DIR_OR_FILES",
                    help="registered meshes (files or folders of .obj/.ply) for the energy plot")
@@ -42,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ..errors import SpectralMeshError
-    from ..spectral.energy import spectrum_folder, spectrum_report
+    from ..workflows.spectrum import spectrum_folder, spectrum_report
 
     if not 0 < args.k_energy < 1:
         raise SpectralMeshError(f"--k-energy {args.k_energy:g}: must be a number strictly between 0 and 1")

@@ -78,8 +78,8 @@ def run(args: argparse.Namespace) -> int:
 
     from ..apps.model import MeshModel
     from ..errors import SpectralMeshError
-    from ..workflows.studio import run_studio
-    from ..workflows.studio_state import StudioState
+    from ..studio.server import run_studio
+    from ..studio.state import StudioState
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():

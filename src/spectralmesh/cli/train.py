@@ -139,7 +139,9 @@ def run(args: argparse.Namespace) -> int:
                     conditioning=args.conditioning,
                     arch_options=arch_options)
     last = res.history[-1] if res.history else {}
-    parts = [f"{k}={v:.4g}" for k, v in last.items() if k.startswith(("train_l1_", "val_l1_"))]
+    from ..train.selection import VAL_L1
+
+    parts = [f"{k}={v:.4g}" for k, v in last.items() if k.startswith(("train_l1_", VAL_L1))]
     first = res.epochs_done - res.epochs_trained
     span = f" (epochs {first}->{res.epochs_done})" if first else ""
     print(f"trained {res.epochs_trained} epochs{span} in {res.seconds:.1f} s -> {res.run}"

@@ -160,14 +160,14 @@ def swap_group(factors: AnnyFactors, a_idx, b_idx, group: str) -> AnnyFactors:
 def _rest_chunks(factors: AnnyFactors):
     """The rig, then per block of meshes: (its slice, its factors, rest meshes S, their bone
     frames, the normals n(S)) of (A2); one block of :data:`~.anny_rig.CHUNK` meshes at a time."""
+    from ..geometry.normals import vertex_normals
     from .anny_rig import CHUNK, rig
-    from .detail import batched_vertex_normals
 
     r = rig(factors.part)
     for s in range(0, factors.n, CHUNK):
         f = factors.subset(slice(s, min(s + CHUNK, factors.n)))
         S, frames = r.rest(f.phenotype)
-        yield r, slice(s, s + f.n), f, S, frames, batched_vertex_normals(S, r.faces)
+        yield r, slice(s, s + f.n), f, S, frames, vertex_normals(S, r.faces)
 
 
 def synthesize_parts(factors: AnnyFactors) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

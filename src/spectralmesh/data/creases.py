@@ -31,7 +31,8 @@ import functools
 
 import numpy as np
 
-from .detail import BandNoise, batched_vertex_normals, smoothstep, window
+from ..geometry.normals import vertex_normals
+from .detail import BandNoise, smoothstep, window
 from .poses import CreaseSpec, PartSpec
 
 #: side factor smoothstep((n . p - SIDE_LO) / SIDE_WIDTH) of (C1)
@@ -64,7 +65,7 @@ class CreaseLayout:
         """``V`` the template at rest and ``heads`` (B, 3) its bone heads, ``flexed[dof]`` the
         template with that degree of freedom at +10 degrees, all in one frame."""
         self.spec = spec
-        normals = batched_vertex_normals(V, F)
+        normals = vertex_normals(V, F)
         self.support: list[np.ndarray] = []
         self.profiles: list[np.ndarray] = []
         self.geometry: dict[str, dict] = {}

@@ -100,6 +100,8 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ..errors import SpectralMeshError
+from ..geometry.normals import vertex_normals
+from .ict import FACE_VERTICES
 
 #: window (D2) exponent m; the support radius is sqrt(2 m)
 WINDOW_M = 4
@@ -114,8 +116,6 @@ OFFPLANE_FADE = 0.5
 PORE_WAVELENGTH = 0.7
 #: diffusion time (cm^2) that smooths the face-range indicator into the pore mask
 PORE_MASK_TIME = 0.5
-#: ICT's face vertex range (see ``spectralmesh.data.ict.REGIONS``): the skin that gets pores
-FACE_VERTICES = 9409
 
 
 def smoothstep(x: np.ndarray) -> np.ndarray:
@@ -220,41 +220,6 @@ FAMILIES: tuple[WrinkleFamily, ...] = (
     _NECK,
 )
 FAMILY_NAMES = tuple(f.name for f in FAMILIES)
-
-
-# ------------------------------------------------------------------------------------ geometry
-
-def batched_vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals of a stack of meshes: (n, N, 3) -> (n, N, 3) (or (N, 3)).
-
-    n_v = normalise(sum over faces at v of (b - a) x (c - a)) (twice the area times the unit face
-    normal), the rule of :func:`spectralmesh.render.vertex_normals`, for all meshes at once: the
-    stack is laid out (N, 3, n) so that gathering a face's corners reads contiguous rows, and the
-    sum over faces is one sparse vertex-face incidence product.
-    """
-    import scipy.sparse as sp
-
-    V = np.asarray(V, dtype=np.float64)
-    single = V.ndim == 2
-    if single:
-        V = V[None]
-    F = np.asarray(F, dtype=np.int64)
-    n, N, _ = V.shape
-    X = np.ascontiguousarray(V.transpose(1, 2, 0))  # (N, 3, n)
-    a = X[F[:, 0]]
-    e1 = X[F[:, 1]] - a
-    e2 = X[F[:, 2]] - a
-    fn = np.empty_like(e1)
-    fn[:, 0] = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
-    fn[:, 1] = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
-    fn[:, 2] = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-    rows = F.T.ravel()
-    cols = np.tile(np.arange(len(F)), 3)
-    A = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(N, len(F)))
-    vn = (A @ fn.reshape(len(F), 3 * n)).reshape(N, 3, n)
-    norm = np.sqrt(np.einsum("ncb,ncb->nb", vn, vn))[:, None]
-    vn = (vn / np.where(norm > 0, norm, 1.0)).transpose(2, 0, 1)
-    return vn[0] if single else vn
 
 
 @dataclass(frozen=True)
@@ -369,7 +334,7 @@ class DetailTemplate:
         if len(self.landmarks) != 68 or self.landmarks.max() >= len(self.V):
             raise SpectralMeshError("the ICT landmark list must hold 68 vertex ids inside the head region")
         self.families = tuple(families)
-        self.normals = batched_vertex_normals(self.V, self.F)
+        self.normals = vertex_normals(self.V, self.F)
         lm = self.V[self.landmarks]
         self.keepouts = {k: ko.factor(self.V, lm) for k, ko in KEEPOUTS.items()}
         self.frames = {f.name: _frame(f, self.V, self.normals, lm, self.keepouts) for f in self.families}

@@ -20,9 +20,11 @@ from ..io import read_mesh
 from ..io.obj import read_obj_vertices
 
 ENV_VAR = "SPECTRALMESH_ICT"
+#: ICT's face vertices: the first 9,409 of the generic mesh (the skin of the face)
+FACE_VERTICES = 9409
 #: vertex ranges [start, stop) of the named regions of the ICT generic mesh
 REGIONS: dict[str, tuple[int, int] | None] = {
-    "face": (0, 9409),
+    "face": (0, FACE_VERTICES),
     "head": (0, 11248),
     "narrow": (0, 6706),
     "full": None,

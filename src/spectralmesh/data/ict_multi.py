@@ -50,7 +50,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..errors import SpectralMeshError
-from .detail import FAMILIES, FAMILY_NAMES, DetailTemplate, batched_vertex_normals, read_landmarks
+from ..geometry.normals import vertex_normals
+from ..spectral.bands import DEFAULT_K
+from .detail import FAMILIES, FAMILY_NAMES, DetailTemplate, read_landmarks
 from .ict import (LICENCE_NOTICE, N_IDENTITIES, REGIONS, _model_dir, load_modes, load_template, region_range,
                   sample_weights)
 
@@ -90,7 +92,7 @@ STREAM_EXPRESSION, STREAM_DETAIL, STREAM_PORES = 1, 2, 3
 #: (the paper's k = 500, Section 6): ICT's PCA modes carry a small high band of their own (0.1-0.2 %
 #: of the shape energy, yet ~35x the detail's), which would otherwise mix identity into the high
 #: band (see :func:`shape_deltas`)
-SHAPE_K = 500
+SHAPE_K = DEFAULT_K
 #: meshes synthesised per block while writing (bounds the working memory to ~200 MB for the head)
 CHUNK = 64
 
@@ -489,7 +491,7 @@ def synthesize_parts(factors: MultiFactors, src: str | Path | None = None, regio
     h = detail_heights(factors, src, region)
     if not np.any(h):
         return shapes, np.zeros_like(shapes), faces
-    normals = batched_vertex_normals(shapes, faces)
+    normals = vertex_normals(shapes, faces)
     return shapes, h[..., None] * normals, faces
 
 
@@ -719,44 +721,6 @@ def load_factors(folder: str | Path) -> MultiFactors:
     if f.n != doc.get("n"):
         raise SpectralMeshError(f"{folder}/manifest.json: {f.n} factor rows but n = {doc.get('n')}")
     return f
-
-
-# ---------------------------------------------------------------------------------- figure
-
-def render_detail_figure(path: str | Path, seed: int = 0, rows: int = 3, candidates: int = 12,
-                         src: str | Path | None = None, size: tuple[int, int] = (420, 460),
-                         rho: float = 0.0) -> Path:
-    """A PNG of a few meshes of the set ``seed`` with and without detail, and |detail| as a heat map.
-
-    The rows are, among the first ``candidates`` meshes of the set, those with the highest
-    detail level and then evenly spaced lower ranks (down to the median), so the figure shows
-    typical meshes, not only the most wrinkled; each row is labelled with its mesh and level.
-    Columns: the shape S (G2), the mesh P = S + h n(S) (G1) from the three-quarter view and a
-    frontal close-up of the face, and |h| in mm. One camera per row for all its tiles.
-    """
-    from ..render import ColorScale, Framing, figure_grid, render_mesh
-
-    f = sample_factors(candidates, seed=seed, rho=rho)
-    order = np.argsort(-f.detail_level, kind="stable")
-    picks = order[np.linspace(0, (candidates - 1) // 2, rows).round().astype(int)]
-    sub = f.subset(picks)
-    S, D, F = synthesize_parts(sub, src)
-    P = S + D
-    mag = 10.0 * np.linalg.norm(D, axis=2)  # mm
-    scale = ColorScale.from_values(mag, label="|detail| mm", vmax=float(np.percentile(mag, 99.9)))
-    tiles, labels = [], []
-    face = slice(0, 9409)
-    for b in range(len(sub)):
-        tq = Framing.from_meshes([S[b], P[b]], view="three_quarter", aspect=size[0] / size[1])
-        fr = Framing.from_meshes([S[b][face]], view=(20, 5), aspect=size[0] / size[1], margin=0.85)
-        tiles.append([render_mesh(S[b], F, framing=tq, size=size), render_mesh(P[b], F, framing=tq, size=size),
-                      render_mesh(S[b], F, framing=fr, size=size), render_mesh(P[b], F, framing=fr, size=size),
-                      render_mesh(P[b], F, framing=fr, size=size, colors=scale.colors(mag[b]))])
-        labels.append(f"mesh {picks[b]}\nlevel {sub.detail_level[b]:.2f}")
-    cols = ["shape only", "with detail", "shape only (face)", "with detail (face)", "|detail|"]
-    figure_grid(tiles, row_labels=labels, col_labels=cols, colorbars=[scale], path=path,
-                title=f"ict-multi seed {seed}: ICT identity + expressions, with and without wrinkles and pores")
-    return Path(path)
 
 
 # ------------------------------------------------------------------------------ factor set

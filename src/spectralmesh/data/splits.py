@@ -17,6 +17,8 @@ import numpy as np
 
 from ..errors import SpectralMeshError
 
+#: the splits of a data set, in their order (split.json, the prepared directory, every report)
+SPLITS = ("train", "val", "test")
 DEFAULT_RATIOS = (0.85, 0.05, 0.10)
 #: meshes the train split needs: one mesh has no deformation statistics (mean, spread) to model
 MIN_TRAIN = 2
@@ -59,7 +61,7 @@ def make_split(names: Sequence[str], seed: int = 0, ratios: tuple[float, float, 
         n_train -= 1 - n_val
         n_val = 1
     perm = np.random.default_rng(seed).permutation(n)
-    parts = {"train": perm[:n_train], "val": perm[n_train:n_train + n_val], "test": perm[n_train + n_val:]}
+    parts = dict(zip(SPLITS, (perm[:n_train], perm[n_train:n_train + n_val], perm[n_train + n_val:])))
     return {k: [names[i] for i in sorted(v)] for k, v in parts.items()}
 
 
@@ -76,7 +78,7 @@ def validate_split(split: dict[str, list[str]], names: Sequence[str], path: str 
     known = {unicodedata.normalize("NFC", n): n for n in names}
     seen: dict[str, str] = {}
     out: dict[str, list[str]] = {}
-    for s in ("train", "val", "test"):
+    for s in SPLITS:
         out[s] = []
         for i, raw in enumerate(split[s]):
             n = mesh_name(raw, f"{path}: {s}[{i}]")
@@ -108,7 +110,7 @@ def load_split(path: str | Path, names: Sequence[str] | None = None) -> dict[str
     from ..io.schema import list_of
 
     d = read_json(path, "split file")
-    split = {k: list(list_of(d, k, "str", path)) for k in ("train", "val", "test")}
+    split = {k: list(list_of(d, k, "str", path)) for k in SPLITS}
     if names is not None:
         split = validate_split(split, names, path)
     return split

@@ -1,8 +1,10 @@
 """PCA morphable model baseline (a classic 3DMM; beyond the paper's Table 3).
 
 Meshes are flattened to vectors of 3N coordinates; the model is the training mean plus the
-leading principal directions (thin SVD of the centred training matrix, no N x N or 3N x 3N
-matrix is formed). Encoding projects onto the components; decoding maps back.
+leading principal directions (:func:`spectralmesh.linalg.principal_components`, through the
+B x B Gram matrix: no N x N or 3N x 3N matrix is formed; its rank rule keeps at most B - 1
+directions, those above 1e-12 of the largest variance). Encoding projects onto the components;
+decoding maps back.
 """
 from __future__ import annotations
 
@@ -21,25 +23,19 @@ class PCAModel:
 
     @classmethod
     def fit(cls, verts: np.ndarray, n_components: int = 64) -> "PCAModel":
+        from ..linalg import principal_components
+
         verts = np.asarray(verts, dtype=np.float64)
         B = len(verts)
         if n_components < 1:
             raise SpectralMeshError("PCA needs at least one component")
         mean = verts.mean(axis=0)
-        X = (verts - mean).reshape(B, -1)
-        _, s, Vt = np.linalg.svd(X, full_matrices=False)
-        # centring removes one dimension: at most B - 1 directions carry variance
-        rank = int(np.sum(s > s[0] * 1e-12)) if len(s) and s[0] > 0 else 0
-        c = max(1, min(n_components, rank, B - 1))
-        return cls(mean, Vt[:c], s[:c])
+        V, sigma, _ = principal_components((verts - mean).reshape(B, -1), n_components)
+        return cls(mean, V, sigma * np.sqrt(max(B - 1, 1)))
 
     @property
     def n_components(self) -> int:
         return len(self.components)
-
-    def explained_variance_ratio(self, total: float | None = None) -> np.ndarray:
-        v = self.singular_values ** 2
-        return v / (v.sum() if total is None else total)
 
     def encode(self, verts: np.ndarray) -> np.ndarray:
         X = (np.asarray(verts, dtype=np.float64) - self.mean).reshape(len(verts), -1)

@@ -81,10 +81,6 @@ def positive(v: Any) -> str | None:
     return None if v > 0 else f"must be positive, got {_show(v)}"
 
 
-def non_negative(v: Any) -> str | None:
-    return None if v >= 0 else f"must be >= 0, got {_show(v)}"
-
-
 def one_of(*choices: Any) -> Callable[[Any], str | None]:
     def chk(v: Any) -> str | None:
         return None if v in choices else f"must be one of {', '.join(map(str, choices))}, got {_show(v)}"

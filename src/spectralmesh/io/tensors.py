@@ -88,11 +88,6 @@ def read_tensors(path: str | Path, framework: str = "numpy", device: str = "cpu"
         return {k: f.get(k) for k in keys}
 
 
-def read_tensors_with_meta(path: str | Path, framework: str = "numpy") -> tuple[dict[str, Any], dict[str, str]]:
-    with open_tensors(path, framework) as f:
-        return {k: f.get(k) for k in f.keys()}, f.metadata
-
-
 def check_finite(arrays: Mapping[str, Any], path: str | Path) -> None:
     """Every floating array finite; else ``<file>: '<key>' holds NaN or Inf``."""
     for k, v in arrays.items():
@@ -183,11 +178,6 @@ class StreamingTensorFile:
             os.fsync(f.fileno())
         os.replace(self._tmp, self.path)
         return self.path
-
-    def abort(self) -> None:
-        self._maps.clear()
-        self._tmp.unlink(missing_ok=True)
-
 
 def map_tensors(path: str | Path) -> dict[str, np.ndarray]:
     """Every tensor of a safetensors file as a copy-on-write memory map (no data is read until used;

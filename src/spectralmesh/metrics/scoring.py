@@ -22,12 +22,26 @@ from .l1 import l1_error
 
 #: the unmasked variant: area-weighted |Δθ| with oriented angles and no masking constant
 UNMASKED = DameConstants(masking=False)
-#: the labels tables and reports use
+#: the scores every table reports, in their order
+METRICS = ("l1_x1e3", "dame_x1e2", "dihedral_x1e2")
+#: each score's heading in tables and reports (plain text; :func:`heading` escapes it for markdown)
 LABELS = {
     "l1_x1e3": "L1 x1e-3",
     "dame_x1e2": "DAME* x1e-2",
     "dihedral_x1e2": "|Δθ| x1e-2",
 }
+#: the format of a score in a table cell
+CELL = ".3f"
+
+
+def heading(key: str, *, markdown: bool = False) -> str:
+    """The heading of score ``key`` (:data:`LABELS`); ``markdown`` escapes ``|`` for a table cell."""
+    return LABELS[key].replace("|", "\\|") if markdown else LABELS[key]
+
+
+def cell(value: float) -> str:
+    """A score as a table cell (:data:`CELL`: three decimals of the scaled value)."""
+    return format(value, CELL)
 NOTE = ("L1: mean |coordinate error| in the [-1,1] model frame. DAME*: DAME with this package's masking "
         "(theta_m = 0.5 rad; comparable within spectralmesh only, not with the paper's digits). "
         "|Δθ|: unmasked area-weighted mean |Δ dihedral angle| (radians; no free constants).")
@@ -45,7 +59,7 @@ def score_reconstructions(R: np.ndarray, A: np.ndarray, F: np.ndarray) -> dict:
     dm = np.atleast_1d(dame(R, A, F))
     da = np.atleast_1d(dame(R, A, F, UNMASKED))
     out = {"n": int(len(A))}
-    for key, v in (("l1_x1e3", l1 * 1e3), ("dame_x1e2", dm * 1e2), ("dihedral_x1e2", da * 1e2)):
+    for key, v in zip(METRICS, (l1 * 1e3, dm * 1e2, da * 1e2)):
         out[key] = float(v.mean())
         out[f"per_mesh_{key}"] = v.tolist()
     return out

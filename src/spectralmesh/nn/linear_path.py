@@ -79,34 +79,25 @@ class LinearBandPath(nn.Module):
 
 
 @torch.no_grad()
-def _gram_eigen(Y: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """The leading ``min(k, n - 1)`` eigenpairs ``(L (r,), U (n, r))`` of ``Y Y^T`` for centred rows
-    ``Y`` (n, D), n << D, descending; eigenvalues below 1e-12 of the largest are dropped."""
-    n = Y.shape[0]
-    if n < 2:
-        return Y.new_zeros((0,)), Y.new_zeros((n, 0))
-    L, U = torch.linalg.eigh(Y @ Y.T)
-    L, U = L.flip(0), U.flip(1)
-    r = min(int(k), n - 1)
-    keep = L[:r] > L[0].clamp_min(0) * 1e-12
-    return L[:r][keep], U[:, :r][:, keep]
-
-
-@torch.no_grad()
 def principal_components(Y: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """The first ``min(k, n - 1)`` principal directions of centred rows ``Y`` (n, D), float64.
-
-    Through the n x n Gram matrix: ``Y Y^T = U L U^T``, ``V = Y^T U L^{-1/2}``. Returns
-    ``(V (D, r), sigma (r,))`` with ``sigma = sqrt(L / (n - 1))``.
+    """The first principal directions of centred rows ``Y`` (n, D), float64:
+    :func:`spectralmesh.linalg.principal_components` (through the n x n Gram matrix, its rank
+    rule: at most ``min(k, n - 1)``, variances above 1e-12 of the largest). Returns
+    ``(V (D, r), sigma (r,))``.
     """
-    L, U = _gram_eigen(Y, k)
-    return (Y.T @ U) / L.sqrt(), (L / max(Y.shape[0] - 1, 1)).sqrt()
+    from ..linalg import principal_components as pca
+
+    V, sigma, _ = pca(Y, k)
+    return V.T, sigma
 
 
 @torch.no_grad()
 def whitened_scores(E: torch.Tensor, k: int) -> torch.Tensor:
-    """Whitened principal coefficients (n, r) of centred rows E (n, D'): unit variance, uncorrelated."""
-    _, U = _gram_eigen(E, k)
+    """Whitened principal coefficients (n, r) of centred rows E (n, D'): unit variance, uncorrelated
+    (``U sqrt(n - 1)`` of :func:`spectralmesh.linalg.principal_components`)."""
+    from ..linalg import principal_components as pca
+
+    _, _, U = pca(E, k)
     return U * math.sqrt(max(E.shape[0] - 1, 1))
 
 

@@ -39,6 +39,7 @@ from torch import nn
 
 from ..errors import SpectralMeshError
 from .architectures import get_architecture, parameter_count
+from .inference import cached
 from .linear_path import LinearBandPath, pca_start
 
 
@@ -198,9 +199,10 @@ class SpectralMeshVAE(nn.Module):
         self.linear = nn.ModuleDict({
             b.name: LinearBandPath(config.n_vertices, b.channels, config.n_latent, b.latent_channels)
             for b in config.bands}) if config.linear_path else None
-        # skip_idle(): bands whose graph encoder is skipped, and the constant output of each idle decoder
-        self._idle_encoders: set[str] = set()
-        self._idle_decoders: dict[str, torch.Tensor] = {}
+        # skip_idle(): whether idle graph paths are skipped; what is idle and each idle decoder's
+        # constant output are kept under spectralmesh.nn.inference's rule (cache on: MeshModel.load)
+        self._skip_idle = False
+        self._frozen = None
         self.latent_slices: dict[str, slice] = {}
         c0 = 0
         for b in config.bands:
@@ -263,15 +265,30 @@ class SpectralMeshVAE(nn.Module):
     @torch.no_grad()
     def skip_idle(self, on: bool = True) -> dict[str, list[str]]:
         """Inference only: skip the paths :meth:`idle_paths` finds idle (the results are the same to
-        the bit: an idle encoder adds ``0 * mu_graph``, an idle decoder is its constant output,
-        computed here once). Never in training mode; call again after the weights change.
-        Returns what is skipped."""
-        idle = self.idle_paths() if on else {"encoders": [], "decoders": []}
-        self._idle_encoders = set(idle["encoders"])
-        p = next(self.parameters())
-        z0 = torch.zeros(*self.latent_shape, dtype=p.dtype, device=p.device).unsqueeze(1)  # (n_latent, 1, C_Z)
-        self._idle_decoders = {n: self.decoders[n](z0).transpose(0, 1).contiguous() for n in idle["decoders"]}  # (1, N, C)
-        return idle
+        the bit: an idle encoder adds ``0 * mu_graph``, an idle decoder is its constant output).
+        Never in training mode. What is idle, and each idle decoder's constant, are kept under the
+        rule of :mod:`spectralmesh.nn.inference` (made again once a weight changes; with the cache
+        off, computed at every call). Returns what is skipped now."""
+        self._skip_idle = bool(on)
+        return self._idle() if on else {"encoders": [], "decoders": []}
+
+    def _idle(self) -> dict[str, list[str]]:
+        return cached(self, "idle paths", list(self.parameters()), self.idle_paths)
+
+    def _skipped(self, name: str, side: str) -> bool:
+        """Whether band ``name``'s graph path on ``side`` (encoders / decoders) is skipped now."""
+        return self._skip_idle and not self.training and name in self._idle()[side]
+
+    def _idle_output(self, name: str) -> torch.Tensor:
+        """The constant output (1, N, C) of band ``name``'s idle graph decoder."""
+        dec = self.decoders[name]
+
+        def make():
+            p = next(self.parameters())
+            z0 = torch.zeros(*self.latent_shape, dtype=p.dtype, device=p.device).unsqueeze(1)  # (n_latent, 1, C_Z)
+            return dec(z0).transpose(0, 1).contiguous()
+
+        return cached(self, f"idle output {name}", [*dec.parameters(), *dec.buffers()], make)
 
     # --- encoder side -----------------------------------------------------------------
     def encode(self, features: dict[str, torch.Tensor]) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
@@ -283,7 +300,7 @@ class SpectralMeshVAE(nn.Module):
             x = features[name]
             if x.dim() != 3 or x.shape[1] != self.config.n_vertices:
                 raise SpectralMeshError(f"model: band '{name}' features must be (B, {self.config.n_vertices}, C), got {tuple(x.shape)}")
-            if name in self._idle_encoders and not self.training:  # g_b = 0: the graph statistics add 0
+            if self._skipped(name, "encoders"):  # g_b = 0: the graph statistics add 0
                 shape = (len(x), *self.linear[name].code_shape)
                 mu = logvar = torch.zeros(shape, dtype=torch.float32, device=x.device)
             else:
@@ -340,7 +357,7 @@ class SpectralMeshVAE(nn.Module):
         return torch.cat(cols, dim=-1)
 
     def _run_decoder(self, name: str, zin: torch.Tensor) -> torch.Tensor:
-        const = None if self.training else self._idle_decoders.get(name)
+        const = self._idle_output(name) if self._skipped(name, "decoders") else None
         if const is not None:  # skip_idle: this decoder's output does not depend on zin
             out = const.expand(len(zin), -1, -1)
         else:

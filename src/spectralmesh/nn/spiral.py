@@ -52,10 +52,11 @@ import torch
 from scipy.sparse.csgraph import connected_components, dijkstra
 from torch import nn
 
+from ..geometry.normals import vertex_normals
 from .vcconv import gather_rows
 
 __all__ = ["SpiralConv", "vertex_fans", "mesh_spirals", "graph_spirals", "spiral_starts", "pad_spirals",
-           "dilate", "mesh_edges", "vertex_normals", "level_vertex_ids", "hierarchy_spirals"]
+           "dilate", "mesh_edges", "level_vertex_ids", "hierarchy_spirals"]
 
 
 # ----------------------------------------------------------------------------- mesh helpers
@@ -76,18 +77,6 @@ def _csr(edges: np.ndarray, n: int, weights: np.ndarray | None = None) -> sp.csr
     A.sum_duplicates()
     A.sort_indices()
     return A
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted vertex normals (N, 3) of the oriented faces (unit length; zero where undefined)."""
-    v = np.asarray(vertices, np.float64)
-    f = np.asarray(faces, np.int64).reshape(-1, 3)
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # 2 x area x unit normal
-    n = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(n, f[:, k], fn)
-    norm = np.linalg.norm(n, axis=1, keepdims=True)
-    return np.where(norm > 0, n / np.where(norm > 0, norm, 1.0), 0.0)
 
 
 def vertex_fans(faces: np.ndarray, n_vertices: int) -> tuple[list[np.ndarray], np.ndarray]:

@@ -37,6 +37,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from .inference import cache_is_on, cached
+
 N_BASIS = 35
 #: K-bucketing of the pair lists (see plan_buckets): at most this many buckets per layer,
 #: an extra bucket must save this many padded slots plus BUCKET_OVERHEAD of the pairs
@@ -79,18 +81,6 @@ def compute_dtype(x: torch.Tensor) -> torch.dtype:
     if torch.is_autocast_enabled(x.device.type):
         return torch.get_autocast_dtype(x.device.type)
     return x.dtype
-
-
-def inference_cache(module: nn.Module, on: bool = True) -> int:
-    """Switch the weight-only inference cache of every vcConv layer under ``module`` on or off
-    (:meth:`_PairLayer.frozen`; on also lets a last UpBlock run folded). Only for a model that will
-    not be trained in this process (``MeshModel.load``). Returns the number of layers switched."""
-    n = 0
-    for m in module.modules():
-        if isinstance(m, _PairLayer):
-            m._frozen = {} if on else None
-            n += 1
-    return n
 
 
 def gather_rows(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
@@ -178,7 +168,7 @@ class _PairLayer(nn.Module):
         #: does): bucket inputs are slices and outputs concatenate in place, no permutation
         self.in_order = bool((order == np.arange(len(order))).all())
         self._row_starts = np.r_[0, np.cumsum([r for _, r, _ in self.buckets])[:-1]].tolist()
-        self._frozen: dict[str, tuple] | None = None  # see frozen(): weight-only values at inference
+        self._frozen = None  # values kept at inference (spectralmesh.nn.inference), off until switched on
 
     def bucket_rows(self, x: torch.Tensor, b: int) -> torch.Tensor:
         """Rows of ``x`` (R, ...) that bucket ``b`` holds (a slice when the buckets are in order)."""
@@ -225,34 +215,25 @@ class _PairLayer(nn.Module):
             parts.append(F.pad(v, pad))
         return torch.cat(parts)[self.inv_order]
 
-    def frozen(self, name: str, params, make):
-        """``make()``, a function of the weights ``params`` (a tensor or a sequence) alone. With the
-        inference cache on (:func:`inference_cache`: models loaded for inference) and nothing
-        recording gradients (eval mode, ``no_grad`` / ``inference_mode``) it is computed once per
-        state of the weights, else every call. The cache is keyed on each tensor's storage and
-        version counter, which ``load_state_dict`` and in-place edits bump. A *fused* optimiser
-        step does not bump it (PyTorch's fused Adam writes in place without a version bump), so
-        a model that trains never has the cache on: its validation would read stale weights."""
-        if self._frozen is None or self.training or torch.is_grad_enabled():
-            return make()
-        params = (params,) if isinstance(params, torch.Tensor) else tuple(params)
-        key = tuple((p.data_ptr(), p._version, p.dtype, p.device) for p in params)
-        hit = self._frozen.get(name)
-        if hit is None or hit[0] != key:
-            hit = (key, make())
-            self._frozen[name] = hit
-        return hit[1]
+    def frozen(self, name: str, tensors, make):
+        """``make()``, a function of ``tensors`` (this layer's weights or buffers) alone, kept at
+        inference while they are unchanged (:func:`spectralmesh.nn.inference.cached`: the one rule)."""
+        return cached(self, name, tensors, make)
+
+    def structure(self) -> list[torch.Tensor]:
+        """The buffers the pair lists are made of (what a value of the structure alone is made from)."""
+        return [getattr(self, f"{kind}{b}") for b in range(len(self.buckets)) for kind in ("rows", "idx", "mask")]
 
     def inference_on_few(self, x: torch.Tensor) -> bool:
         """Inference on at most :data:`FOLD_MAX_BATCH` meshes with the cache on (a studio decode),
         nothing recording gradients, no autocast: when the folded last block
         (:meth:`UpBlock._can_fold`) and the sparse sums (:meth:`small_inference`) apply."""
-        return (self._frozen is not None and x.shape[1] <= FOLD_MAX_BATCH and not self.training
+        return (cache_is_on(self) and x.shape[1] <= FOLD_MAX_BATCH and not self.training
                 and not torch.is_grad_enabled() and not torch.is_autocast_enabled(x.device.type))
 
     def small_inference(self, x: torch.Tensor) -> bool:
         """The paths that take sparse products of cached matrices instead of per-bucket scatters:
-        :meth:`inference_on_few` (a switch of its own, which scripts/decode_sparse_ab.py turns off)."""
+        :meth:`inference_on_few` (a switch of its own, which research/probes/decode_sparse_ab.py turns off)."""
         return self.inference_on_few(x)
 
     def slot_sources(self) -> torch.Tensor:
@@ -269,12 +250,13 @@ class _PairLayer(nn.Module):
 
     def scatter_matrix(self, dtype: torch.dtype) -> torch.Tensor:
         """(n_out, n_slots) CSR with a 1 where slot ``s`` writes to output row ``idx[s]``: the sum of
-        the per-slot rows of a transposed layer as one sparse product (structure only; cached)."""
+        the per-slot rows of a transposed layer as one sparse product (made from the pair lists alone:
+        kept with the state of :meth:`structure`)."""
         def make():
             t = self.slot_targets()
             return self._csr(t, torch.arange(self.n_slots, device=t.device),
                              torch.ones(self.n_slots, dtype=dtype, device=t.device), (self.n_out, self.n_slots))
-        return self.frozen(f"scatter {dtype}", (), make)
+        return self.frozen(f"scatter {dtype}", self.structure(), make)
 
     def _init_coeff(self, n_basis: int) -> torch.Tensor:
         std = math.sqrt(self.n_out / self.n_pairs)  # 1 / sqrt(pairs per output vertex)
@@ -315,7 +297,8 @@ class _Conv(_PairLayer):
 
     def pair_coeff(self, b: int) -> torch.Tensor:
         """Bucket ``b``'s pair coefficients ``A`` (R_b, K_b, M), 0 at padded slots (cached at inference)."""
-        return self.frozen(f"coeff{b}", self.coeff, lambda: self.slots(self.coeff, b) * getattr(self, f"mask{b}")[..., None])
+        mask = getattr(self, f"mask{b}")
+        return self.frozen(f"coeff{b}", (self.coeff, mask), lambda: self.slots(self.coeff, b) * mask[..., None])
 
     def extra_repr(self) -> str:
         return (f"{self.c_in}, {self.c_out}, n_basis={self.n_basis}, {self._pairs_repr()}, "
@@ -453,7 +436,7 @@ class ResidualDown(_Residual):
         def make():
             w = self._abs_rho(b)
             return w / w.sum(1, keepdim=True).clamp_min(1e-12)
-        return self.frozen(f"weights{b}", self.rho, make)
+        return self.frozen(f"weights{b}", (self.rho, getattr(self, f"mask{b}")), make)
 
     def weights(self) -> torch.Tensor:
         """Per-slot weights (n_slots,) (each row sums to 1)."""
@@ -489,7 +472,7 @@ class ResidualUp(_Residual):
 
     def weights(self) -> torch.Tensor:
         """Per-slot weights (n_slots,) (those reaching each fine vertex sum to 1; cached at inference)."""
-        return self.frozen("weights", self.rho, self._weights)
+        return self.frozen("weights", (self.rho, *self.structure()), self._weights)
 
     def _weights(self) -> torch.Tensor:
         ws = [self._abs_rho(b) for b in range(len(self.buckets))]
@@ -502,7 +485,7 @@ class ResidualUp(_Residual):
     def weight_matrix(self, dtype: torch.dtype) -> torch.Tensor:
         """(n_out, n_in) CSR of the normalised pair weights: the residual as one sparse product
         (inference on a few meshes, cached per state of ``rho``)."""
-        return self.frozen(f"csr {dtype}", self.rho, lambda: self._csr(
+        return self.frozen(f"csr {dtype}", (self.rho, *self.structure()), lambda: self._csr(
             self.slot_targets(), self.slot_sources(), self.weights().to(dtype), (self.n_out, self.n_in)))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -625,7 +608,7 @@ class UpBlock(nn.Module):
                 K = K + res.slots(w_all, b).view(r, k, 1, 1) * res.mix.view(1, 1, Ci, Co)
                 out.append(K.permute(0, 2, 1, 3).reshape(r, Ci, k * Co).contiguous())
             return out
-        return conv.frozen("folded", (conv.coeff, conv.basis, res.rho, res.mix), make)
+        return conv.frozen("folded", (conv.coeff, conv.basis, res.rho, res.mix, *conv.structure(), *res.structure()), make)
 
     def _folded(self, x: torch.Tensor) -> torch.Tensor:
         """The last block at inference on a few meshes (a studio slider move decodes one): one

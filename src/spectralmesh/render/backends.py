@@ -23,6 +23,7 @@ import warnings
 import numpy as np
 
 from ..errors import SpectralMeshError
+from ..geometry.normals import vertex_normals
 
 from .camera import Framing, resolve_framing
 
@@ -45,20 +46,7 @@ _STATE: dict = {"auto": None, "renderers": {}}
 
 # --------------------------------------------------------------------------------------- shared
 
-def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Area-weighted per-vertex unit normals (N,3) (sum of adjacent un-normalised face normals)."""
-    V = np.asarray(V, dtype=np.float64)
-    F = np.asarray(F, dtype=np.int64)
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    vn = np.zeros_like(V)
-    for k in range(3):
-        for c in range(3):
-            vn[:, c] += np.bincount(F[:, k], weights=fn[:, c], minlength=len(V))
-    n = np.linalg.norm(vn, axis=1, keepdims=True)
-    return vn / np.where(n > 0, n, 1.0)
-
-
-def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
+def srgb_to_linear(c: np.ndarray) -> np.ndarray:
     c = np.clip(c, 0.0, 1.0)
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
@@ -108,7 +96,7 @@ def render_pyrender(V, F, colors, framing: Framing, size, background=BACKGROUND)
     W, H = size
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
-    lin = _srgb_to_linear(colors)  # pyrender shades in linear space and gamma-encodes the output
+    lin = srgb_to_linear(colors)  # pyrender shades in linear space and gamma-encodes the output
     prim = pyrender.Primitive(
         positions=V.astype(np.float32), normals=vertex_normals(V, F).astype(np.float32),
         indices=F.astype(np.uint32), color_0=np.c_[lin, np.ones(len(V))].astype(np.float32),
@@ -229,7 +217,7 @@ def render_numpy(V, F, colors, framing: Framing, size, background=BACKGROUND, ss
     F = np.asarray(F, dtype=np.int64)
     px, depth = framing.project(V, Ws, Hs)
     hit, hit_face, hit_bary = _rasterise(px, depth, F, Ws, Hs, framing.znear * 0.5)
-    bg = _srgb_to_linear(np.asarray(background, dtype=np.float64)).astype(np.float32)
+    bg = srgb_to_linear(np.asarray(background, dtype=np.float64)).astype(np.float32)
     img = np.empty((Hs * Ws, 3), dtype=np.float32)
     img[:] = bg
     if len(hit):
@@ -242,7 +230,7 @@ def render_numpy(V, F, colors, framing: Framing, size, background=BACKGROUND, ss
         # back faces (inside of eye sockets / mouth) keep their normal and get ambient light
         # only, as in pyrender: the holes read as dark openings. The camera is far compared with
         # the mesh, so one view direction (hence one half-vector per light) serves every pixel.
-        lin = _srgb_to_linear(colors).astype(np.float32)
+        lin = srgb_to_linear(colors).astype(np.float32)
         if np.all(lin == lin[:1]):
             albedo = lin[:1]
         else:

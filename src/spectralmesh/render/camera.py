@@ -9,7 +9,7 @@ all meshes of the figure.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -101,10 +101,6 @@ class Framing:
         M[:3, :3] = self.rotation
         M[:3, 3] = self.eye
         return M
-
-    def with_view(self, view) -> "Framing":
-        """Same centre/distance seen from another direction (orbit)."""
-        return replace(self, view=view_angles(view))
 
     def project(self, V: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
         """Pixel coordinates (N,2) (x right, y down, pixel centres at integers) and depth (N,)."""

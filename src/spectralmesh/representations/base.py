@@ -171,15 +171,6 @@ class Representation(ABC):
     def physical_affine(self) -> tuple[np.ndarray, np.ndarray]:
         """(scale, offset), broadcastable to (N, C): physical features = network features * scale + offset."""
 
-    def to_physical(self, F: np.ndarray) -> np.ndarray:
-        """Network-space features -> physical features (denorm / destd of eq. 7-8)."""
-        s, o = self.physical_affine()
-        return np.asarray(F, dtype=np.float64) * s + o
-
-    def from_physical(self, X: np.ndarray) -> np.ndarray:
-        s, o = self.physical_affine()
-        return (np.asarray(X, dtype=np.float64) - o) / s
-
     # ---------------------------------------------------------------- state
     def _extra_arrays(self) -> dict[str, np.ndarray]:
         return {}

@@ -244,6 +244,23 @@ def _flatness(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.where(tr > 0, lam / np.where(tr > 0, tr, 1.0), 0.0), tr
 
 
+def _checked_template(mean: np.ndarray, faces: np.ndarray, weights: str, flat_tol: float, normal_tol: float
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """:class:`DRSolver`'s arguments checked: the template (N, 3) as float64 and its faces (F, 3)
+    as int64 indices into it; ``weights`` one of ``abs``, ``clamp``, ``signed``; tolerances >= 0."""
+    mean = np.asarray(mean, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    if mean.ndim != 2 or mean.shape[1] != 3:
+        raise SpectralMeshError(f"mean must be (N, 3), got {mean.shape}")
+    if faces.ndim != 2 or faces.shape[1] != 3 or (faces.size and (faces.min() < 0 or faces.max() >= len(mean))):
+        raise SpectralMeshError("faces must be (F, 3) indices into the mean's vertices")
+    if weights not in ("abs", "clamp", "signed"):
+        raise SpectralMeshError(f"weights must be 'abs', 'clamp' or 'signed', got {weights!r}")
+    if flat_tol < 0 or normal_tol < 0:
+        raise SpectralMeshError("flat_tol and normal_tol must be >= 0")
+    return mean, faces
+
+
 class DRSolver:
     """DR forward (eq. 6) and inverse (sec. 4.5) for one template, with the factorised inverse system.
 
@@ -260,38 +277,43 @@ class DRSolver:
 
     def __init__(self, mean: np.ndarray, faces: np.ndarray, weights: str = "abs", flat_tol: float = 1e-4,
                  normal_tol: float = 1e-6, chunk: int = 16):
-        mean = np.asarray(mean, dtype=np.float64)
-        faces = np.asarray(faces, dtype=np.int64)
-        if mean.ndim != 2 or mean.shape[1] != 3:
-            raise SpectralMeshError(f"mean must be (N, 3), got {mean.shape}")
-        if faces.ndim != 2 or faces.shape[1] != 3 or (faces.size and (faces.min() < 0 or faces.max() >= len(mean))):
-            raise SpectralMeshError("faces must be (F, 3) indices into the mean's vertices")
-        if weights not in ("abs", "clamp", "signed"):
-            raise SpectralMeshError(f"weights must be 'abs', 'clamp' or 'signed', got {weights!r}")
-        if flat_tol < 0 or normal_tol < 0:
-            raise SpectralMeshError("flat_tol and normal_tol must be >= 0")
+        mean, faces = _checked_template(mean, faces, weights, flat_tol, normal_tol)
         self.mean, self.faces, self.weights = mean, faces, weights
         self.flat_tol, self.normal_tol, self.chunk = float(flat_tol), float(normal_tol), max(1, int(chunk))
-        n = self.n = len(mean)
+        self.n = len(mean)
+        X = self._translation_rule()
+        i, j, w, e, A, tr = self._one_ring(X)
+        self._two_ring(X, i, j, w, A, tr)
+        nu, anorm = self._normal_edge(A)
+        self._ring_inverses(A, nu, anorm)
+        self._inverse_system(i, j, w, e)
 
-        # translation rule: mass-weighted centroid per connected component
-        self.mass = voronoi_areas(mean, faces)
-        self.ncomp, self.labels = connected_components(faces, n)
+    def _translation_rule(self) -> np.ndarray:
+        """The translation rule's pieces (module docstring): Voronoi areas ``mass``, the connected
+        components (``ncomp``, ``labels``), the mass-weighted average per component and the
+        template's ``centroids``. Returns the template centred per component (for precision)."""
+        mean, n = self.mean, self.n
+        self.mass = voronoi_areas(mean, self.faces)
+        self.ncomp, self.labels = connected_components(self.faces, n)
         msum = np.bincount(self.labels, weights=self.mass, minlength=self.ncomp)
         cw = np.where(msum[self.labels] > 0, self.mass, 1.0)  # area-less components: plain average
         cw_sum = np.bincount(self.labels, weights=cw, minlength=self.ncomp)
         self._avg = sp.csr_matrix((cw / cw_sum[self.labels], (self.labels, np.arange(n))), shape=(self.ncomp, n))
         self.centroids = self._component_centroids(mean[None])[0]  # (ncomp, 3)
-        X = mean - self.centroids[self.labels]  # centred template (precision)
+        return mean - self.centroids[self.labels]
 
-        # one-ring weights w_ij > 0 (symmetric)
-        C = cotangent_weights(mean, faces).tocoo()
+    def _one_ring(self, X: np.ndarray):
+        """The one-ring weights w_ij > 0 (symmetric, ``W``; from eq. 4's c_ij by ``weights``) and the
+        per-vertex systems A_i = sum_j w_ij e_ij e_ij^T of eq. 6 on the centred template ``X``, with
+        their flatness ``kappa``. Returns (i, j, w, e, A, trace of A) over the directed edges ij."""
+        n = self.n
+        C = cotangent_weights(self.mean, self.faces).tocoo()
         pos = np.abs(C.data[C.data != 0])
         med = np.median(pos) if pos.size else 1.0
         # a floor keeps every mesh edge (cot a + cot b = 0 happens, e.g. on right-angled grids)
-        if weights == "abs":
+        if self.weights == "abs":
             w = np.maximum(np.abs(C.data), 1e-6 * med)
-        elif weights == "clamp":
+        elif self.weights == "clamp":
             w = np.maximum(C.data, 1e-3 * med)
         else:  # "signed": eq. 6's c_ij as they are (measurement only: A_i and L may be indefinite)
             w = C.data.astype(np.float64)
@@ -302,8 +324,15 @@ class DRSolver:
         A = np.zeros((n, 3, 3))
         np.add.at(A, i, w[:, None, None] * e[:, :, None] * e[:, None, :])
         self.kappa, tr = _flatness(A)
+        return i, j, w, e, A, tr
 
-        # tier 2: two-ring pairs for flat one-rings
+    def _two_ring(self, X: np.ndarray, i: np.ndarray, j: np.ndarray, w: np.ndarray, A: np.ndarray,
+                  tr: np.ndarray) -> None:
+        """Guard tier 2 (module docstring): the two-ring pairs of the one-rings flatter than
+        ``flat_tol`` (``two_ring``), added to their A_i in place; then the forward's pair operators
+        over every pair (one-ring and two-ring): weighted template pair vectors ``_we``, pair
+        differences ``_D`` (p_src - p_dst) and the sum over the pairs at each source ``_S``."""
+        n = self.n
         src, dst, om = [i], [j], [w]
         ramp = np.clip(1.0 - self.kappa / self.flat_tol, 0.0, None) ** 2 if self.flat_tol > 0 else np.zeros(n)
         t2 = np.flatnonzero((ramp > 0) & (tr > 0))
@@ -331,18 +360,29 @@ class DRSolver:
                                 shape=(E, n))  # pair differences p_src - p_dst
         self._S = sp.csr_matrix((np.ones(E), (src, np.arange(E))), shape=(n, E))  # sum over pairs at src
 
-        # tier 3: normal edge where even the two-ring is flat
+    def _normal_edge(self, A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Guard tier 3 (module docstring): the normal edge nu_i n_i n_i^T added in place to the A_i
+        still flatter than ``normal_tol`` after tier 2 (``kappa_aug``; vertices ``normal_edge``), with
+        the template's unit area-weighted ``normals``. Returns nu (N,) (0 off the normal edge) and the
+        length of each template vertex's area vector |a_i|."""
         kappa2, tr2 = _flatness(A)
         self.kappa_aug = kappa2  # flatness after tier 2
-        avec = self._area_vectors(mean[None])[0]
+        avec = self._area_vectors(self.mean[None])[0]
         anorm = np.linalg.norm(avec, axis=1)
         nrm = avec / np.where(anorm > 0, anorm, 1.0)[:, None]
         self.normals = nrm  # unit area-weighted vertex normals of the template
-        ramp3 = np.clip(1.0 - kappa2 / self.normal_tol, 0.0, None) ** 2 if self.normal_tol > 0 else np.zeros(n)
+        ramp3 = np.clip(1.0 - kappa2 / self.normal_tol, 0.0, None) ** 2 if self.normal_tol > 0 else np.zeros(self.n)
         nu = np.where(anorm > 0, self.normal_tol * tr2 * ramp3, 0.0)
-        g = self.normal_edge = np.flatnonzero(nu > 0)
+        self.normal_edge = np.flatnonzero(nu > 0)
         A += nu[:, None, None] * nrm[:, :, None] * nrm[:, None, :]
+        return nu, anorm
 
+    def _ring_inverses(self, A: np.ndarray, nu: np.ndarray, anorm: np.ndarray) -> None:
+        """The pseudo-inverses ``Ainv`` of the guarded A_i (T = I along a null space: ``singular``,
+        which with the normal edge makes ``degenerate``), and what the forward needs at the
+        normal-edge vertices g: T_i += d'_i m_i^T with m_i = nu_i A_i^+ n_i, the template's |a_i|
+        (``anorm``) and unit normals there, and the faces around them with their incidence."""
+        g, nrm, faces, n = self.normal_edge, self.normals, self.faces, self.n
         lam, U = np.linalg.eigh(A)
         good = (lam > 1e-12 * lam[:, 2:3]) & (lam[:, 2:3] > 0)
         inv_lam = np.where(good, 1.0 / np.where(good, lam, 1.0), 0.0)
@@ -363,7 +403,11 @@ class DRSolver:
             self._gfaces = faces[fg]
             self._ginc = sp.csr_matrix((np.ones(ok.sum()), (r[ok], col[ok])), shape=(g.size, fg.size))
 
-        # inverse: rhs pieces and the Laplacian of w with one pinned vertex per component
+    def _inverse_system(self, i: np.ndarray, j: np.ndarray, w: np.ndarray, e: np.ndarray) -> None:
+        """The inverse's system (sec. 4.5): right-hand side pieces ``delta`` (sum_j w_ij e_ij) and
+        ``_Kh`` (sum_j w_ij T_j e_ij = Kh @ T stacked by column), and the graph Laplacian of w with
+        one ``pinned`` vertex per component (the smallest index) factorised on the ``free`` ones."""
+        n = self.n
         we1 = w[:, None] * e
         self.delta = np.zeros((n, 3))
         np.add.at(self.delta, i, we1)  # sum_j w_ij e_ij
@@ -648,13 +692,6 @@ class DRNormRepresentation(DRRepresentation):
             self._keep_raw = False
         raw, self._raw = self._raw, None
         return self.normalizer.norm(raw)
-
-    def fit_features(self, F_train: np.ndarray) -> "DRNormRepresentation":
-        """Refit the normaliser from raw DR features already computed (B, N, 9)."""
-        self._check()
-        self.normalizer = MinMaxNormalizer(per_vertex=self.config["per_vertex"], floor=self.config["floor"])
-        self.normalizer.fit(F_train)
-        return self
 
     def _encode(self, P: np.ndarray) -> np.ndarray:
         return self.normalizer.norm(self.solver.features(P))

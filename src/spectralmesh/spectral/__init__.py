@@ -5,16 +5,16 @@
     P_low, P_high = bs.split(P)                           # eq. 5 (batched: (B, N, 3))
     P = bs.assemble([P_low, P_high])                      # eq. 9
 """
-from .bands import BandSplitter, assemble, split
+from .bands import DEFAULT_K, BandSplitter, assemble, split
 from .basis import (SpectralBasis, SpectralWarning, basis_key, compute_basis, default_cache_dir,
                     laplace_operators, load_or_compute_basis)
-from .energy import energy_below_k, plot_energy, plot_eigenvalues, spectrum_report
+from .energy import energy_below_k
 from .solvers import SOLVERS, SolverResult, get_solver, m_orthonormality_error, register_solver
 
 __all__ = [
-    "BandSplitter", "split", "assemble",
+    "DEFAULT_K", "BandSplitter", "split", "assemble",
     "SpectralBasis", "SpectralWarning", "compute_basis", "load_or_compute_basis", "basis_key",
     "default_cache_dir", "laplace_operators",
-    "energy_below_k", "plot_energy", "plot_eigenvalues", "spectrum_report",
+    "energy_below_k",
     "SOLVERS", "SolverResult", "get_solver", "register_solver", "m_orthonormality_error",
 ]

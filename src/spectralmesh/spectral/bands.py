@@ -43,6 +43,10 @@ import numpy as np
 from ..errors import SpectralMeshError
 from .threads import numpy_blas_threads
 
+#: the default band cut k: the low band is the first k eigenvectors (the paper's k = 500, section 6),
+#: and the number of eigenpairs a basis holds unless told otherwise
+DEFAULT_K = 500
+
 #: up to this many columns (meshes x channels) the products run on one BLAS thread: they are
 #: memory-bound, and two-thread OpenBLAS took 2x longer for a (k x N) @ (N x 3) product
 NARROW_COLUMNS = 24

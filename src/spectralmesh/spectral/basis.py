@@ -19,6 +19,7 @@ import numpy as np
 
 from ..errors import SpectralMeshError
 from ..geometry.laplacian import cotangent_laplacian, voronoi_areas
+from .bands import DEFAULT_K
 from .solvers import SOLVERS, SolverError, _check_inputs, get_solver, m_orthonormality_error
 
 FORMAT = "spectralmesh-basis-1"
@@ -109,7 +110,7 @@ def resolve_method(method: str, n_vertices: int, k: int) -> str:
     return method
 
 
-def compute_basis(V: np.ndarray, F: np.ndarray, k: int = 500, method: str = "auto",
+def compute_basis(V: np.ndarray, F: np.ndarray, k: int = DEFAULT_K, method: str = "auto",
                   cache_dir: str | Path | None = None, *, on_cluster: str = "warn",
                   cluster_gap: float = 1e-2, threads: int | None = None, seed: int = 0,
                   **solver_options: Any) -> SpectralBasis:
@@ -214,7 +215,7 @@ def default_cache_dir() -> Path:
     return cache_root() / "bases"
 
 
-def load_or_compute_basis(V: np.ndarray, F: np.ndarray, k: int = 500, cache_dir: str | Path | None = None,
+def load_or_compute_basis(V: np.ndarray, F: np.ndarray, k: int = DEFAULT_K, cache_dir: str | Path | None = None,
                           method: str = "auto", **options: Any) -> SpectralBasis:
     """The cached basis for (V, F, k, method, options), computing and storing it on a miss.
 

@@ -32,7 +32,6 @@ A solver is a function ``fn(K, mass, k, **options) -> SolverResult``; add one wi
 from __future__ import annotations
 
 import math
-import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -43,6 +42,7 @@ import scipy.linalg as la
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
+from ..cpus import core_count
 from ..errors import SpectralMeshError
 from .threads import blas_threads
 
@@ -392,9 +392,7 @@ def rational_solver(K: sp.spmatrix, mass: np.ndarray, k: int, *, n_poles: int | 
     threads: worker threads (default: the CPUs this process may use); every BLAS pool runs
     single-threaded meanwhile and the solver splits its own work (see :class:`_Workers`).
     """
-    if threads is None:
-        threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    pool = _Workers(threads)
+    pool = _Workers(core_count() if threads is None else threads)
     try:
         with blas_threads(1):
             return _rational(K, mass, k, n_poles=n_poles, depth=depth, oversample=oversample, block=block,
@@ -406,6 +404,9 @@ def rational_solver(K: sp.spmatrix, mass: np.ndarray, k: int, *, n_poles: int | 
 
 def _rational(K, mass, k, *, n_poles, depth, oversample, block, top, tol, n_probe, max_refine, n_extra,
               cluster_gap, seed, pool) -> SolverResult:
+    """:func:`rational_solver` on its worker ``pool``, step by step: the subspace's shape, the top
+    pole placed by inertia, one Krylov group per pole, the global orthonormal basis, Rayleigh-Ritz,
+    then the checks at the cut with refinement (module docstring)."""
     t0 = time.perf_counter()
     K, mass = _check_inputs(K, mass, k)
     Kt, d = _standard_form(K, mass)
@@ -413,9 +414,59 @@ def _rational(K, mass, k, *, n_poles, depth, oversample, block, top, tol, n_prob
     rng = np.random.default_rng(seed)
     timings: dict[str, float] = {}
     n_want = min(k + n_extra, n - 1)
-    # subspace of about max(oversample * n_want, n_want + 10 b) vectors: n_poles x depth blocks of
-    # b columns. A block captures at most b vectors of a degenerate eigenspace (all poles share the
-    # start block), so b >= 16 (a sphere's multiplicities 2l+1 up to l = 7); small k: fewer poles.
+    n_poles, depth, b = _subspace_shape(k, n, n_want, n_poles, depth, oversample, block)
+
+    t = time.perf_counter()
+    scale = weyl_estimate(mass, n_want)
+    fac_top, sig_top, n_fact = _place_top_pole(Kt, mass, top * n_want, scale)
+    timings["place"] = time.perf_counter() - t
+    order = fac_top.fill_order()  # the first factor's: every later factor reuses it
+
+    # rational Krylov space from one common start block; the poles run in parallel
+    V0 = rng.standard_normal((n, b))
+    poles = sig_top * (np.arange(n_poles) + 0.5) / (n_poles - 0.5)
+    t = time.perf_counter()
+    groups = pool.map(lambda j: _pole_group(Kt, fac_top if j == n_poles - 1 else None, poles[j], V0, depth,
+                                            scale, order), range(n_poles))
+    n_fact += n_poles - 1
+    timings["poles"] = time.perf_counter() - t
+    for key in ("factor", "solve", "orth_local"):  # summed over threads
+        timings[key] = sum(g[1][key] for g in groups)
+
+    t = time.perf_counter()
+    Q = _krylov_basis(Kt, d, [g[0] for g in groups], pool)
+    del groups
+    q = Q.shape[1]
+    timings["orth_global"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    theta, Y = _rayleigh_ritz(Q, Kt @ Q, n_want + b, pool)
+    X = pool.mul(Q, Y)
+    del Q
+    timings["rayleigh_ritz"] = time.perf_counter() - t
+
+    theta, X, sine, history, n_cut = _check_at_cut(Kt, theta, X, k, n_want + b, b, scale, order, rng, tol=tol,
+                                                   n_probe=n_probe, max_refine=max_refine, cluster_gap=cluster_gap,
+                                                   pool=pool, timings=timings)
+    n_fact += n_cut
+    lam_k, U = _finish(theta[:k], X[:, :k], d)
+    res = np.linalg.norm(Kt @ X[:, :k] - X[:, :k] * theta[:k], axis=0)
+    info = {
+        "method": "rational", "seconds": time.perf_counter() - t0, "block": b, "n_poles": n_poles,
+        "depth": depth, "poles": poles.tolist(), "n_factorizations": n_fact,
+        "subspace_dim": int(q), "sine_bound": sine, "tol": tol,
+        "checks": history, "timings": timings, "max_residual": float(res.max()),
+        "next_eigenvalues": theta[k:n_want].tolist(), "seed": seed,
+    }
+    return SolverResult(lam_k, U, info)
+
+
+def _subspace_shape(k: int, n: int, n_want: int, n_poles: int | None, depth: int | None, oversample: float,
+                    block: int | None) -> tuple[int, int, int]:
+    """(poles, depth, block size b) of a subspace of about max(oversample * n_want, n_want + 10 b)
+    vectors: n_poles x depth blocks of b columns. A block captures at most b vectors of a degenerate
+    eigenspace (all poles share the start block), so b >= 16 (a sphere's multiplicities 2l+1 up to
+    l = 7); small k: fewer poles. Refused when the subspace would not fit in N."""
     auto_poles, auto_depth = n_poles is None, depth is None
     n_poles = 6 if auto_poles else int(n_poles)
     depth = 9 if auto_depth else int(depth)
@@ -427,11 +478,13 @@ def _rational(K, mass, k, *, n_poles, depth, oversample, block, top, tol, n_prob
         depth = max(2, int(math.ceil(target / (b * n_poles))))
     if b * n_poles * depth + n_want >= n:
         raise SpectralMeshError(f"rational solver: k={k} is too large for N={n} vertices; use method='dense'")
+    return n_poles, depth, b
 
-    # place the top pole by inertia: about top * n_want eigenvalues below it (Weyl's law first)
-    t = time.perf_counter()
-    scale = weyl_estimate(mass, n_want)
-    target = top * n_want
+
+def _place_top_pole(Kt: sp.csc_matrix, mass: np.ndarray, target: float, scale: float
+                    ) -> tuple[_Shifted, float, int]:
+    """(factor, sigma_top, factorisations made): the top pole, with about ``target`` eigenvalues
+    below it by Sylvester inertia counts, started at Weyl's law and rescaled up to 6 times."""
     fac_top = _factor(Kt, weyl_estimate(mass, int(target)), scale)
     order = fac_top.fill_order()
     sig_top = fac_top.sigma
@@ -444,63 +497,62 @@ def _rational(K, mass, k, *, n_poles, depth, oversample, block, top, tol, n_prob
         sig_top = sig_top * min(max(ratio, 0.25), 4.0)
         fac_top = _factor(Kt, sig_top, scale, order)
         n_fact += 1
-    timings["place"] = time.perf_counter() - t
+    return fac_top, sig_top, n_fact
 
-    # rational Krylov space from one common start block; the poles run in parallel
-    V0 = rng.standard_normal((n, b))
-    poles = sig_top * (np.arange(n_poles) + 0.5) / (n_poles - 0.5)
 
-    def pole_group(j: int) -> tuple[np.ndarray, dict[str, float]]:
-        tt = {"factor": 0.0, "solve": 0.0, "orth_local": 0.0}
+def _pole_group(Kt: sp.csc_matrix, fac: _Shifted | None, sigma: float, V0: np.ndarray, depth: int, scale: float,
+                order: np.ndarray) -> tuple[np.ndarray, dict[str, float]]:
+    """One pole's block Krylov sequence of (Kt - sigma I)^{-1} from the start block ``V0``, ``depth``
+    blocks, each orthonormalised against the pole's earlier ones (:func:`_local_orth`); ``fac``: the
+    pole's factor when there is one already (the top pole), else it is factored here. Returns the
+    group and its seconds (factor, solve, orth_local)."""
+    n, b = V0.shape
+    tt = {"factor": 0.0, "solve": 0.0, "orth_local": 0.0}
+    t1 = time.perf_counter()
+    fac = fac if fac is not None else _factor(Kt, sigma, scale, order)
+    tt["factor"] += time.perf_counter() - t1
+    group = np.empty((n, b * depth), order="F")
+    X, g = V0, 0
+    for _ in range(depth):
         t1 = time.perf_counter()
-        fac = fac_top if j == n_poles - 1 else _factor(Kt, poles[j], scale, order)
-        tt["factor"] += time.perf_counter() - t1
-        group = np.empty((n, b * depth), order="F")
-        X, g = V0, 0
-        for _ in range(depth):
-            t1 = time.perf_counter()
-            X = fac.solve(X)
-            tt["solve"] += time.perf_counter() - t1
-            t1 = time.perf_counter()
-            X = _local_orth(X, group[:, :g] if g else None)
-            group[:, g:g + X.shape[1]] = X
-            g += X.shape[1]
-            tt["orth_local"] += time.perf_counter() - t1
-        return group[:, :g], tt
+        X = fac.solve(X)
+        tt["solve"] += time.perf_counter() - t1
+        t1 = time.perf_counter()
+        X = _local_orth(X, group[:, :g] if g else None)
+        group[:, g:g + X.shape[1]] = X
+        g += X.shape[1]
+        tt["orth_local"] += time.perf_counter() - t1
+    return group[:, :g], tt
 
-    t = time.perf_counter()
-    results = pool.map(pole_group, range(n_poles))
-    n_fact += n_poles - 1
-    timings["poles"] = time.perf_counter() - t
-    for key in ("factor", "solve", "orth_local"):  # summed over threads
-        timings[key] = sum(r[1][key] for r in results)
 
-    # the constants of each connected component span the null space exactly (K 1_c = 0); put them
-    # in first: a block of b columns could not find a null space of dimension > b (56 on the full
-    # ICT mesh)
-    t = time.perf_counter()
+def _krylov_basis(Kt: sp.csc_matrix, d: np.ndarray, groups: list[np.ndarray], pool: _Workers) -> np.ndarray:
+    """The orthonormal basis of the null space and every pole's group (:func:`_orthonormalize`, group
+    by group). The constants of each connected component span the null space exactly (K 1_c = 0);
+    they go in first: a block of b columns could not find a null space of dimension > b (56 on the
+    full ICT mesh)."""
+    n = Kt.shape[0]
     null = _null_space(Kt, d)
-    Q = np.empty((n, null.shape[1] + b * n_poles * depth), order="F")
+    Q = np.empty((n, null.shape[1] + sum(g.shape[1] for g in groups)), order="F")
     Q[:, : null.shape[1]] = null
     q = null.shape[1]
-    for group, _ in results:
+    for group in groups:
         W = _orthonormalize(group, Q[:, :q] if q else None, pool=pool)
         Q[:, q:q + W.shape[1]] = W
         q += W.shape[1]
-    del results
-    Q = Q[:, :q]
-    timings["orth_global"] = time.perf_counter() - t
+    return Q[:, :q]
 
-    t = time.perf_counter()
-    theta, Y = _rayleigh_ritz(Q, Kt @ Q, n_want + b, pool)
-    X = pool.mul(Q, Y)
-    del Q
-    timings["rayleigh_ritz"] = time.perf_counter() - t
 
-    # checks at the cut, refinement if needed
+def _check_at_cut(Kt: sp.csc_matrix, theta: np.ndarray, X: np.ndarray, k: int, n_ritz: int, b: int, scale: float,
+                  order: np.ndarray, rng: np.random.Generator, *, tol: float, n_probe: int, max_refine: int,
+                  cluster_gap: float, pool: _Workers, timings: dict[str, float]):
+    """The checks at the cut (module docstring) on the Ritz pairs (``theta``, ``X``), refined
+    (:func:`_refine`, ``n_ritz`` pairs kept, ``b`` fresh directions at least) until they pass:
+    (theta, X, sine bound, history, factorisations made). Raises :class:`SolverError` when they still
+    fail after ``max_refine`` rounds; refinement time goes to ``timings["refine"]``."""
     spacing = max(theta[k - 1] - theta[0], scale * 1e-12) / max(k - 1, 1)
     history = []
     fac_cut = None
+    n_fact = 0
     sine = math.inf
     for rnd in range(max_refine + 1):
         t = time.perf_counter()
@@ -512,17 +564,7 @@ def _rational(K, mass, k, *, n_poles, depth, oversample, block, top, tol, n_prob
             fac_cut = _factor(Kt, sigma_c, scale, order)
             n_fact += 1
         count = fac_cut.count_below
-        # Per Ritz vector x_i with h_i = 1/(theta_i - sigma_c) < 0 and A = (Kt - sigma_c)^{-1}:
-        # its part e_i outside the exact k-space obeys (A_unwanted - h_i) e_i = P (A x_i - h_i x_i),
-        # and A_unwanted > 0, so ||e_i|| <= ||P (A x_i - h_i x_i)|| / |h_i|, and
-        # sin(Theta) <= ||E||_F. E||S g||^2 = ||S||_F^2 estimates it with p probes g, where
-        # S = P_perp A X diag(sigma_c - theta_i) (span X projected out).
-        w = fac_cut.sigma - theta[:kc]
-        Xk = X[:, :kc]
-        G = rng.standard_normal((kc, n_probe))
-        Z = fac_cut.solve(Xk @ (w[:, None] * G))
-        S = Z - Xk @ (Xk.T @ Z)
-        sine = 2.0 * float(np.sqrt(np.mean(np.sum(S * S, axis=0))))  # 2: safety for the estimate
+        sine = _sine_bound(fac_cut, theta[:kc], X[:, :kc], rng, n_probe)
         history.append({"round": rnd, "check_index": kc, "sigma_cut": fac_cut.sigma, "count_below": count,
                         "sine_bound": sine, "seconds": time.perf_counter() - t})
         count_ok = count is None or count == kc
@@ -532,24 +574,36 @@ def _rational(K, mass, k, *, n_poles, depth, oversample, block, top, tol, n_prob
             raise SolverError(
                 f"rational solver did not converge: count below cut {count} (want {kc}), "
                 f"sine bound {sine:.2e} (want <= {tol:.0e}); use method='eigsh'")
-        # refine: add (K - sigma_c M)^{-1} M applied to the Ritz vectors, and fresh smoothed random
-        # directions (a degenerate eigenspace larger than the block needs new directions)
         t = time.perf_counter()
         n_new = b + (2 * (count - kc) if count is not None and count > kc else 0)
-        W = np.hstack([fac_cut.solve(X), fac_cut.solve(fac_cut.solve(rng.standard_normal((n, n_new))))])
-        Qr = np.hstack([X, _orthonormalize(W, X, pool=pool)])
-        theta, Y = _rayleigh_ritz(Qr, Kt @ Qr, n_want + b, pool)
-        X = pool.mul(Qr, Y)
+        theta, X = _refine(Kt, fac_cut, X, n_new, n_ritz, rng, pool)
         timings["refine"] = timings.get("refine", 0.0) + time.perf_counter() - t
+    return theta, X, sine, history, n_fact
 
-    lam = theta[:k]
-    lam_k, U = _finish(lam, X[:, :k], d)
-    res = np.linalg.norm(Kt @ X[:, :k] - X[:, :k] * theta[:k], axis=0)
-    info = {
-        "method": "rational", "seconds": time.perf_counter() - t0, "block": b, "n_poles": n_poles,
-        "depth": depth, "poles": poles.tolist(), "n_factorizations": n_fact,
-        "subspace_dim": int(q), "sine_bound": sine, "tol": tol,
-        "checks": history, "timings": timings, "max_residual": float(res.max()),
-        "next_eigenvalues": theta[k:n_want].tolist(), "seed": seed,
-    }
-    return SolverResult(lam_k, U, info)
+
+def _sine_bound(fac_cut: _Shifted, theta: np.ndarray, X: np.ndarray, rng: np.random.Generator, n_probe: int) -> float:
+    """Estimated sine of the largest principal angle between span ``X`` (the Ritz vectors below the
+    cut) and the exact space below ``fac_cut.sigma`` = sigma_c, from ``n_probe`` random probes.
+
+    Per Ritz vector x_i with h_i = 1/(theta_i - sigma_c) < 0 and A = (Kt - sigma_c)^{-1}: its part
+    e_i outside the exact k-space obeys (A_unwanted - h_i) e_i = P (A x_i - h_i x_i), and
+    A_unwanted > 0, so ||e_i|| <= ||P (A x_i - h_i x_i)|| / |h_i|, and sin(Theta) <= ||E||_F.
+    E||S g||^2 = ||S||_F^2 estimates it with p probes g, where S = P_perp A X diag(sigma_c - theta_i)
+    (span X projected out); the estimate is doubled for safety.
+    """
+    w = fac_cut.sigma - theta
+    G = rng.standard_normal((len(theta), n_probe))
+    Z = fac_cut.solve(X @ (w[:, None] * G))
+    S = Z - X @ (X.T @ Z)
+    return 2.0 * float(np.sqrt(np.mean(np.sum(S * S, axis=0))))
+
+
+def _refine(Kt: sp.csc_matrix, fac_cut: _Shifted, X: np.ndarray, n_new: int, n_ritz: int,
+            rng: np.random.Generator, pool: _Workers) -> tuple[np.ndarray, np.ndarray]:
+    """The ``n_ritz`` lowest Ritz pairs of span ``X`` widened by (K - sigma_c M)^{-1} M applied to
+    ``X`` and by ``n_new`` fresh smoothed random directions (a degenerate eigenspace larger than
+    the block needs new directions)."""
+    W = np.hstack([fac_cut.solve(X), fac_cut.solve(fac_cut.solve(rng.standard_normal((Kt.shape[0], n_new))))])
+    Qr = np.hstack([X, _orthonormalize(W, X, pool=pool)])
+    theta, Y = _rayleigh_ritz(Qr, Kt @ Qr, n_ritz, pool)
+    return theta, pool.mul(Qr, Y)

@@ -23,6 +23,7 @@ from ..errors import SpectralMeshError
 from ..nn.architectures import get_architecture
 from ..nn.hierarchy import Hierarchy
 from ..nn.model import ModelConfig, SpectralMeshVAE
+from ..prepared import META
 from .checkpoint import atomic_save_tensors, atomic_write_json, load_tensors
 
 MODEL_FORMAT = "spectralmesh-model"
@@ -32,7 +33,7 @@ HIERARCHY = "hierarchy.safetensors"
 NORMALISATION = "normalisation.safetensors"
 PREPARED = "prepared"
 CODES = "codes.safetensors"
-REQUIRED = (CONFIG, WEIGHTS, HIERARCHY, NORMALISATION, f"{PREPARED}/prepared.json")
+REQUIRED = (CONFIG, WEIGHTS, HIERARCHY, NORMALISATION, f"{PREPARED}/{META}")
 
 
 def copy_prepared(src: str | Path, run: str | Path) -> Path:

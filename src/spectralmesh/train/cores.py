@@ -30,19 +30,14 @@ from pathlib import Path
 import torch
 from threadpoolctl import threadpool_limits
 
+from ..cpus import usable_cores
+
 #: optimiser steps between two looks at the other jobs
 REFRESH_STEPS = 8
 #: seconds of /proc/stat sampled on entering, before the first steps give a longer window
 FIRST_SAMPLE_S = 0.1
 #: other processes' load (cores) from which one core is left to them
 BUSY_CORE = 0.5
-
-
-def _affinity() -> set[int]:
-    try:
-        return set(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        return set(range(os.cpu_count() or 1))
 
 
 def _jobs_dir() -> Path:
@@ -91,7 +86,7 @@ class CoreShare:
     def __init__(self, fixed: int | None = None, stat: str | Path = "/proc/stat"):
         self.fixed = fixed
         self.stat = stat  # the kernel's CPU counters (a test passes a file of its own)
-        self.cores = _affinity()
+        self.cores = usable_cores()
         self._fd = None
         self._path = None
         self._saved = None  # (torch threads, threadpoolctl limits object) before we changed them

@@ -133,9 +133,9 @@ def finish(info: DistInfo) -> None:
 def cores_for_process(info: DistInfo) -> int:
     """CPU cores this process may use: its affinity mask, shared by the local ranks (the
     training itself shares them dynamically with :class:`~spectralmesh.train.cores.CoreShare`)."""
-    from .cores import _affinity  # the one count of the cores a process may use
+    from ..cpus import core_count
 
-    return max(1, len(_affinity()) // max(1, info.local_world))
+    return max(1, core_count() // max(1, info.local_world))
 
 
 def machine_line() -> str:

@@ -709,8 +709,7 @@ def _run_epochs(st: RunSettings, cache_dir, dist: DistInfo, log, progress: bool,
                 atomic_write_text(out / LOSSES_CSV, history_csv(run.history))
             trained += 1
             post = {f"L_{b}": f"{row[f'train_loss_{b}']:.4g}" for b in run.names}
-            if "val_l1_" + run.names[0] in row:
-                post.update({f"val_{b}": f"{row[f'val_l1_{b}']:.4g}" for b in run.names})
+            post.update({f"val_{b}": f"{v:.4g}" for b, v in val_l1(row, run.names).items()})
             post["mesh/s"] = f"{row['meshes_per_s']:.1f}"
             bar.set_postfix(post)
     finally:

@@ -92,6 +92,10 @@ class Selection:
         return sel
 
 
+#: the prefix of a losses row's per-band validation L1 keys: ``val_l1_<band>``
+VAL_L1 = "val_l1_"
+
+
 def val_l1(row: dict, bands: list[str]) -> dict[str, float]:
     """The per-band validation L1 of a losses row (``val_l1_<band>``); empty without validation."""
-    return {b: float(row[f"val_l1_{b}"]) for b in bands if f"val_l1_{b}" in row}
+    return {b: float(row[VAL_L1 + b]) for b in bands if VAL_L1 + b in row}

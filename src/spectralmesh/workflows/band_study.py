@@ -33,9 +33,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
 
 from ..errors import SpectralMeshError
+from ..metrics.scoring import METRICS, heading
+from ..spectral.bands import DEFAULT_K
 
 #: the linear reference fitted beside every network (closed form, seconds)
 REFERENCE_PRESET = "pca"
@@ -47,7 +48,7 @@ SCORING_VERSION = 1
 class BandStudyConfig:
     dataset: Path
     out: Path
-    band_sets: list[list[int]] = field(default_factory=lambda: [[500]])
+    band_sets: list[list[int]] = field(default_factory=lambda: [[DEFAULT_K]])
     preset: str = "quick"
     epochs: int | None = None
     gamma: float = 1.0
@@ -201,7 +202,7 @@ def plot_k_sweep(summary: dict, path: Path) -> Path:
     from ..report.plotting import pyplot, save_figure
 
     plt = pyplot()
-    panels = [("l1_x1e3", "test L1 (x1e-3)"), ("dame_x1e2", "test DAME* (x1e-2)")]
+    panels = [(m, f"test {heading(m).replace(' x', ' (x')})") for m in METRICS[:2]]
     if summary["multi_frequency"]:
         panels.append(("tau", "detail transferred tau (high-band swap)"))
     fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4))
@@ -271,7 +272,7 @@ def report_markdown(summary: dict) -> str:
 
 def doc_table(folder: Path | Sequence[Path], part: str = "quality", presets: Sequence[str] | None = None) -> str:
     """The markdown tables of docs/evaluation.md from committed ``results.json`` files (one folder, or
-    several whose rows are put together; :mod:`spectralmesh.workflows.doc_tables`, kind ``bands``):
+    several whose rows are put together; :mod:`tools.docs.doc_tables`, kind ``bands``):
     ``part=quality`` (one row per band set and preset: code size, test L1 / DAME* / |Δθ|, tau, the
     oracle's detail share, training seconds) or ``part=swaps`` (the band-swap shares per band, model
     and oracle)."""
@@ -290,7 +291,8 @@ def doc_table(folder: Path | Sequence[Path], part: str = "quality", presets: Seq
     rows.sort(key=lambda r: (presets_seen.index(r["preset"]), len(r["band_set"]), r["band_set"],
                              sum(r["code_sizes"].values())))
     if part == "quality":
-        out = ["| band set | bands | code size | preset | test L1 x1e-3 | test DAME* x1e-2 | test \\|Δθ\\| x1e-2 | "
+        out = ["| band set | bands | code size | preset | "
+               + "".join(f"test {heading(m, markdown=True)} | " for m in METRICS) +
                "τ (high → detail) | oracle: detail share of the high band | train s |", "|---|---|---|---|---|---|---|---|---|---|"]
         for r in rows:
             t, sw = r["test"], r.get("swap") or {}

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..io.files import write_json
+from ..spectral.bands import DEFAULT_K
 
 
 @dataclass
@@ -23,7 +24,7 @@ class DemoConfig:
     data: str = "ict-multi"  # "ict-multi" (identity + expressions + detail, issue 12) or "ict" (identities)
     seed: int = 0
     region: str = "head"
-    k: int = 500
+    k: int = DEFAULT_K
     preset: str = "quick"
     gammas: tuple[float, ...] = (1.0, 0.4)
     single_reference: str = "euclidean_std"

@@ -9,8 +9,8 @@ from ..apps.disentangle import single_band_reference
 from ..apps.model import MeshModel
 from ..io.files import write_json
 from ..metrics import l1_error
+from ..metrics.scoring import LABELS, METRICS, score_reconstructions
 from ..metrics.scoring import NOTE as SCORE_NOTE
-from ..metrics.scoring import score_reconstructions
 from ..prepared import load_aligned, read_prepared_meta
 from ..report import HtmlReport, plot_loss_curves
 from .figures import TILE, scaled
@@ -22,23 +22,23 @@ def split_metrics(model: MeshModel, prepared: Path) -> dict[str, dict]:
     for split in ("train", "test"):
         A = load_aligned(prepared, split)
         s = score_reconstructions(model.reconstruct(A), A, model.faces)
-        out[split] = {k: s[k] for k in ("l1_x1e3", "dame_x1e2", "dihedral_x1e2", "n")}
+        out[split] = {k: s[k] for k in (*METRICS, "n")}
     return out
 
 
 CLOSED_FORM = "closed form (train --preset pca)"
-_REC_HEAD = ["model"] + [f"{s} {h}" for s in ("train", "test") for h in ("L1 x1e-3", "DAME* x1e-2", "|Δθ| x1e-2")]
+_REC_HEAD = ["model"] + [f"{s} {LABELS[m]}" for s in ("train", "test") for m in METRICS]
 _SWAP_NOTE = ("Test pairs (A, B): decode [Z_high(B) | Z_low(A)] and compare with the generator's mesh of A's identity "
               "and expression with B's wrinkles and pores; beside it the reconstruction error of that true mesh; "
               "leakage: the other band's change when one band's code is swapped, relative to swapping that band's "
               "own code (0 = none); detail transferred: the share of the true change T - A that the swap adds to A's "
               "reconstruction (1 = the detail moved exactly, 0 = not at all).")
-_SWAP_HEAD = ["model", "swap L1 x1e-3", "swap DAME* x1e-2", "rec. of truth L1", "rec. of truth DAME*",
+_SWAP_HEAD = ["model", f"swap {LABELS['l1_x1e3']}", f"swap {LABELS['dame_x1e2']}", "rec. of truth L1", "rec. of truth DAME*",
               "detail transferred", "leak high→low", "leak low→high"]
 
 
 def _rec_row(label: str, sm: dict) -> list:
-    return [label] + [sm[s][k] for s in ("train", "test") for k in ("l1_x1e3", "dame_x1e2", "dihedral_x1e2")]
+    return [label] + [sm[s][k] for s in ("train", "test") for k in METRICS]
 
 
 def _swap_rows(cfg, prepared: Path, labelled: dict[str, MeshModel]) -> tuple[list, dict]:

@@ -36,8 +36,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..data.splits import SPLITS
 from ..errors import SpectralMeshError
 from ..features import BandSpec
+from ..spectral.bands import DEFAULT_K
 
 LABELS = {
     "ours": "Ours (spectral, γ=1)",
@@ -63,7 +65,6 @@ SPECS = {"ours": (None, "vcconv"), "ours_g04": (None, "vcconv"), "ours_hv": (Non
          "dr_norm_vertex": ("dr_norm_vertex", "vcconv"), "euclidean_std": ("euclidean_std", "vcconv"),
          "euclidean": ("euclidean", "vcconv"), "dr": ("dr", "vcconv"), "spiralnet": ("euclidean_std", "spiralnet"),
          "neural3dmm": ("euclidean_std", "neural3dmm"), "feastnet": ("euclidean_std", "feastnet")}
-NETWORK_VARIANTS = tuple(SPECS)
 #: the shipped default and its closed form first (issue 27), then the paper's configuration (DR high band)
 DEFAULT_VARIANTS = ("ours_e", "spectral_pca", "ours", "ours_g04", "dr_norm", "dr_norm_vertex", "euclidean_std", "euclidean", "dr", "pca64")
 #: the paper's Table 2: ours and four architectures (Mesh Autoencoder = vcConv on Euclidean coordinates)
@@ -76,7 +77,6 @@ APP_LABELS = {"ours": "ours γ=1", "ours_g04": "ours γ=0.4", "ours_hv": "ours �
               "spectral_pca": "spectral PCA", "ours_e": "default γ=1", "ours_e_g04": "default γ=0.4"}
 #: variants trained with their own preset whatever --preset says (the closed-form linear reference)
 FIXED_PRESET = {"spectral_pca": "pca"}
-SPLITS = ("train", "val", "test")
 #: bump when the scoring of a variant changes (part of each variant's provenance)
 SCORING_VERSION = 2
 
@@ -87,7 +87,7 @@ class EvalConfig:
     out: Path
     preset: str = "quick"
     epochs: int | None = None
-    k: int = 500
+    k: int = DEFAULT_K
     seed: int = 0
     device: str = "auto"
     variants: tuple[str, ...] = DEFAULT_VARIANTS

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 
 from ..eval.pareto import pareto_front, scatter_pareto
+from ..metrics.scoring import METRICS, cell, heading
 from ..metrics.scoring import NOTE as SCORE_NOTE
 
-SPLITS = ("train", "val", "test")
 SHORT = {"ours": "Ours", "ours_g04": "Ours γ0.4", "dr_norm": "DR", "dr_norm_vertex": "DR per-vertex",
          "euclidean_std": "Eucl. Std.", "euclidean": "Eucl.", "dr": "DR raw", "pca64": "PCA",
          "spiralnet": "SpiralNet++", "neural3dmm": "Neural 3DMM", "feastnet": "FeaStNet"}
@@ -25,8 +25,6 @@ PAPER_TABLE2 = {
                   "SpiralNet++": (1.35, 5.35, 6.38, 4.87), "Neural 3DMM": (1.71, 3.84, 5.95, 3.81),
                   "FeaStNet": (2.02, 5.30, 9.07, 5.35)},
 }
-METRICS = ("l1_x1e3", "dame_x1e2", "dihedral_x1e2")
-HEAD = {"l1_x1e3": "L1 x1e-3", "dame_x1e2": "DAME* x1e-2", "dihedral_x1e2": "\\|Δθ\\| x1e-2"}  # escaped for markdown
 
 
 def swap_words(dataset) -> str:
@@ -44,11 +42,11 @@ def _table(rows: list[list[str]], header: list[str]) -> str:
 
 
 def _cells(d: dict, splits: tuple[str, ...]) -> list[str]:
-    return [f"{d['splits'][s].get(m, float('nan')):.3f}" for s in splits for m in METRICS]
+    return [cell(d["splits"][s].get(m, float("nan"))) for s in splits for m in METRICS]
 
 
 def _header(first: str, splits: tuple[str, ...]) -> list[str]:
-    return [first] + [f"{s} {HEAD[m]}" for s in splits for m in METRICS]
+    return [first] + [f"{s} {heading(m, markdown=True)}" for s in splits for m in METRICS]
 
 
 def write_eval_report(cfg, results: dict, summary: dict, apps: dict | None = None, *, prepared_of) -> Path:
@@ -60,10 +58,10 @@ def write_eval_report(cfg, results: dict, summary: dict, apps: dict | None = Non
     t3 = [[d["label"]] + _cells(d, ("train", "test")) for d in results.values()]
     nets = {v: d for v, d in results.items() if v != "pca64"}
     sched = sorted({f"{d.get('epochs')} epochs / {d.get('steps')} steps" for d in nets.values()})
-    from ..prepared import describe_bands, read_prepared_meta
+    from ..prepared import META, describe_bands, read_prepared_meta
 
     bands = sorted({describe_bands(read_prepared_meta(prepared_of(out, v))) for v in results
-                    if (Path(prepared_of(out, v)) / "prepared.json").is_file()})
+                    if (Path(prepared_of(out, v)) / META).is_file()})
     md = [f"# Reconstruction comparison on `{Path(cfg.dataset).name}`", "",
           f"Preset **{summary['preset']}** ({', '.join(sched) or 'no networks'}); k = {cfg.k}; seed {cfg.seed}; "
           f"bands of the variants: {' | '.join(bands) or 'none'}. {SCORE_NOTE} "
@@ -160,9 +158,9 @@ def _applications_md(out: Path, apps: dict, dataset) -> list[str]:
     if "band_swap" in apps:
         rows = []
         for label, r in apps["band_swap"].items():
-            rows.append([label] + [f"{r['swap'][m]:.3f}" for m in METRICS]
-                        + [f"{r['reconstruct_truth'][m]:.3f}" for m in METRICS]
-                        + [f"{r['reconstruct_A']['l1_x1e3']:.3f}", _tau(r), f"{r['leak_high_to_low']:.3f}",
+            rows.append([label] + [cell(r["swap"][m]) for m in METRICS]
+                        + [cell(r["reconstruct_truth"][m]) for m in METRICS]
+                        + [cell(r["reconstruct_A"]["l1_x1e3"]), _tau(r), f"{r['leak_high_to_low']:.3f}",
                            f"{r['leak_low_to_high']:.3f}"])
         n = next(iter(apps["band_swap"].values()))["n"]
         md += ["## Band swap against the truth (issue 12)", "",
@@ -172,8 +170,9 @@ def _applications_md(out: Path, apps: dict, dataset) -> list[str]:
                "(M-norm) when one band's code is swapped, relative to swapping the other band's own code (0 = none). "
                "Detail transferred: the share of the true change T - A that the swap adds to A's reconstruction, "
                "along that change (1 = the detail moved exactly, 0 = not at all; eval/swap.py).", "",
-               _table(rows, ["model"] + [f"swap {HEAD[m]}" for m in METRICS] + [f"rec. of truth {HEAD[m]}" for m in METRICS]
-                      + ["rec. of A L1 x1e-3", "detail transferred", "leak high→low", "leak low→high"]), ""]
+               _table(rows, ["model"] + [f"swap {heading(m, markdown=True)}" for m in METRICS]
+                      + [f"rec. of truth {heading(m, markdown=True)}" for m in METRICS]
+                      + [f"rec. of A {heading('l1_x1e3')}", "detail transferred", "leak high→low", "leak low→high"]), ""]
     if apps.get("disentanglement_rows"):
         md += ["## Disentanglement, energy shares", "",
                "Random edits of one band's code: the share of the change's M-norm energy in the other band.", "",

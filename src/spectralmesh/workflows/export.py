@@ -22,14 +22,16 @@ import numpy as np
 from ..errors import SpectralMeshError
 
 FORMAT = "spectralmesh-rig"
-SPLITS = ("train", "test")
+#: the prepared splits the rig is measured on (its fit on the training meshes, then unseen ones;
+#: a prepared directory's validation split is not scored)
+MEASURED_SPLITS = ("train", "test")
 
 
-def measure_rig(model, rig, splits=SPLITS) -> dict:
+def measure_rig(model, rig, splits=MEASURED_SPLITS) -> dict:
     """Per split {"n", "rig_vs_model", "model_vs_meshes", "rig_vs_meshes"} (each L1 x1e3, DAME* x1e2),
     or {"skipped": why} when the model's prepared directory is not where it was trained."""
     from ..metrics.scoring import score_reconstructions
-    from .studio_state import load_prepared_split, prepared_dir_of
+    from ..prepared import load_prepared_split, prepared_dir_of
 
     prep = prepared_dir_of(model)
     if prep is None or not (prep / "features.safetensors").is_file():
@@ -59,7 +61,7 @@ def measure_rig(model, rig, splits=SPLITS) -> dict:
 
 def _inputs(model_dir: Path, codes: str | Path | None, model) -> list[Path]:
     """Every file the command reads: never its output."""
-    from .studio_state import prepared_dir_of
+    from ..prepared import prepared_dir_of
 
     files = [p for p in Path(model_dir).rglob("*") if p.is_file()]
     prep = prepared_dir_of(model)
@@ -83,13 +85,13 @@ def describe(rig, measured: dict) -> list[str]:
         lines.append(f"  band {b} ({r['representation']}): {how}; largest deviation from what it linearises at "
                      f"{info['probes_per_band']} random weight sets {r['probe_relative']:.2e} of the mesh size{zero}")
     if info["exact"]:
-        lines.append("  the rig is the model: at any weights it equals `spectralmesh decode` of the codes mean + sigma "
-                     "* weights (float32 rounding)")
+        lines.append("  the rig is the model: at any weights it equals `spectralmesh decode` of the codes mean + the sum "
+                     "of weight x sigma x principal direction (float32 rounding)")
     elif not info["closed_form"] and info["source"] == "linear-path":
         lines.append("  the graph networks' residual is not in the rig (not linear in the code)")
     if "skipped" in measured:
         lines.append(f"  {measured['skipped']}")
-    for split in SPLITS:
+    for split in MEASURED_SPLITS:
         m = measured.get(split)
         if m:
             r, mm = m["rig_vs_model"], m["model_vs_meshes"]
@@ -140,7 +142,8 @@ def export_model(model_dir: str | Path, out: str | Path, fmt: str | None = None,
     measured = measure_rig(model, rig)
     meta = {"format": FORMAT, "version": 1, "model": str(Path(model_dir)), "preset": model.preset,
             "model_bands": model.bands, "bands": bands, "targets": rig.names,
-            "code_mean": {b: rig.mean[b] for b in model.bands}, "code_sigma": {b: rig.sigma[b] for b in model.bands},
+            "code_mean": {b: rig.mean[b] for b in model.bands}, "code_axes": {b: rig.axes[b] for b in model.bands},
+            "code_sigma": {b: rig.sigma[b] for b in model.bands},
             "rig": rig.info, "measured": measured}
     if codes is not None:
         meta["codes_file"] = str(codes)

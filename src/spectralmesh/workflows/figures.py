@@ -5,7 +5,8 @@
   the change on one colour scale per band;
 * :func:`disentanglement_rows`: the energy share of an edit's change in the other band;
 * :func:`diversity_rows`: how far samples lie from the mean head, against the data;
-* :func:`swap_figures`: band swaps against the generator's truth (A, B, T, S, |S - R_A|, |T - A|).
+* :func:`swap_figures`: band swaps against the generator's truth (A, B, T, S, |S - R_A|, |T - A|);
+* :func:`render_detail_figure`: ict-multi meshes with and without their wrinkles and pores.
 """
 from __future__ import annotations
 
@@ -156,3 +157,41 @@ def _slug(label: str) -> str:
     """An ASCII file-name part of a label ("ours γ=0.4" -> "ours_gamma_0_4")."""
     label = label.replace("γ", "gamma").replace("=", " ")
     return "_".join("".join(c if c.isascii() and c.isalnum() else " " for c in label).split()).lower()
+
+
+def render_detail_figure(path: str | Path, seed: int = 0, rows: int = 3, candidates: int = 12,
+                         src: str | Path | None = None, size: tuple[int, int] = (420, 460),
+                         rho: float = 0.0) -> Path:
+    """A PNG of a few meshes of the ``data ict-multi`` set (:mod:`spectralmesh.data.ict_multi`) ``seed`` with and without detail, and |detail| as a heat map.
+
+    The rows are, among the first ``candidates`` meshes of the set, those with the highest
+    detail level and then evenly spaced lower ranks (down to the median), so the figure shows
+    typical meshes, not only the most wrinkled; each row is labelled with its mesh and level.
+    Columns: the shape S (G2), the mesh P = S + h n(S) (G1) from the three-quarter view and a
+    frontal close-up of the face, and |h| in mm. One camera per row for all its tiles.
+    """
+    from ..data.ict import REGIONS
+    from ..data.ict_multi import sample_factors, synthesize_parts
+    from ..render import ColorScale, Framing, figure_grid, render_mesh
+
+    f = sample_factors(candidates, seed=seed, rho=rho)
+    order = np.argsort(-f.detail_level, kind="stable")
+    picks = order[np.linspace(0, (candidates - 1) // 2, rows).round().astype(int)]
+    sub = f.subset(picks)
+    S, D, F = synthesize_parts(sub, src)
+    P = S + D
+    mag = 10.0 * np.linalg.norm(D, axis=2)  # mm
+    scale = ColorScale.from_values(mag, label="|detail| mm", vmax=float(np.percentile(mag, 99.9)))
+    tiles, labels = [], []
+    face = slice(*REGIONS["face"])
+    for b in range(len(sub)):
+        tq = Framing.from_meshes([S[b], P[b]], view="three_quarter", aspect=size[0] / size[1])
+        fr = Framing.from_meshes([S[b][face]], view=(20, 5), aspect=size[0] / size[1], margin=0.85)
+        tiles.append([render_mesh(S[b], F, framing=tq, size=size), render_mesh(P[b], F, framing=tq, size=size),
+                      render_mesh(S[b], F, framing=fr, size=size), render_mesh(P[b], F, framing=fr, size=size),
+                      render_mesh(P[b], F, framing=fr, size=size, colors=scale.colors(mag[b]))])
+        labels.append(f"mesh {picks[b]}\nlevel {sub.detail_level[b]:.2f}")
+    cols = ["shape only", "with detail", "shape only (face)", "with detail (face)", "|detail|"]
+    figure_grid(tiles, row_labels=labels, col_labels=cols, colorbars=[scale], path=path,
+                title=f"ict-multi seed {seed}: ICT identity + expressions, with and without wrinkles and pores")
+    return Path(path)

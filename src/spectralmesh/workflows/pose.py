@@ -15,8 +15,9 @@ from typing import Callable
 import numpy as np
 
 from ..errors import SpectralMeshError
+from ..metrics.scoring import LABELS, METRICS
 
-SCORE_KEYS = (("l1_x1e3", "L1 x1e-3"), ("dame_x1e2", "DAME* x1e-2"), ("dihedral_x1e2", "|Δθ| x1e-2"),
+SCORE_KEYS = (*((m, LABELS[m]) for m in METRICS),
               ("crease_share", "crease share"), ("crease_share_high", "(high band)"))
 
 

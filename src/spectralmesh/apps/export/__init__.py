@@ -1,6 +1,6 @@
 """A model as a blend-shape rig for the tools artists use (issue 30): glTF 2.0 and USD.
 
-    rig = build_rig(model)                       # base + one shape per code element, per band
+    rig = build_rig(model)                       # base + one shape per principal direction of each band's code
     write_rig(rig, "face.glb", metadata)         # the format from the suffix (or ``fmt=``)
 
 :mod:`.rig` builds the rig (what is exact and what is a linearisation), :mod:`.writers` holds the

@@ -55,7 +55,7 @@ class UsdWriter(RigWriter):
 
     def stage(self, rig, metadata: dict):
         """An in-memory stage holding ``rig`` (module docstring)."""
-        from ...data.detail import batched_vertex_normals
+        from ...geometry.normals import vertex_normals
         from ...io.files import dumps_json
 
         pxr = _pxr()
@@ -80,7 +80,7 @@ class UsdWriter(RigWriter):
         mesh.CreateFaceVertexCountsAttr(Vt.IntArray([3] * len(rig.faces)))
         mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(np.ascontiguousarray(rig.faces.reshape(-1),
                                                                                         dtype=np.int32)))
-        normals = np.ascontiguousarray(batched_vertex_normals(rig.base, rig.faces), dtype=np.float32)
+        normals = np.ascontiguousarray(vertex_normals(rig.base, rig.faces), dtype=np.float32)
         mesh.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(normals))
         mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
         mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
