@@ -21,6 +21,7 @@ One JSON file per ``(n, configuration)``: ``<results>/n<n>_<config>.json``.
     python -m research.bend_curve run --data runs/hand4000 --ns 300,1000,3400 --k 128 \\
         --configs pca8,pca16,pca32,drpca8,drpca16,quick8,quick16 --work runs/bend --results docs/evaluation/bend_curve
     python -m research.bend_curve table docs/evaluation/bend_curve
+    python -m research.bend_curve figure docs/evaluation/bend_curve    # bend_curve.png beside the results
 
 The networks train for ``--epochs`` (default 15: the ``quick`` preset's steps at n = 255, so the
 step budget grows with n). Heavy; never run by the tests.
@@ -62,8 +63,11 @@ CONFIGS: dict[str, tuple[str, str, str, dict]] = {
 
 
 def crease_scores(model, data: str | Path) -> dict:
-    """The crease shares (P2) of the test split: the reconstruction's, and the low code's alone
-    (the high code at the training codes' mean), each over the mesh and in the highest band."""
+    """The crease shares of the test split, paired: with T the true meshes, T0 the same without
+    creases and d = T - T0, the share <X(T) - X(T0), d> / ||d||^2 of the true crease change that a
+    map X reproduces (the error X makes on both meshes alike cancels; for a linear model it is the
+    part of d its code holds). X is the reconstruction, or the decode of the low code alone (the
+    high code at the training codes' mean); each over the mesh and in the highest band."""
     from spectralmesh.apps.pose import highest_band, pose_data
     from spectralmesh.data.articulated import synthesize
     from spectralmesh.eval.pose import crease_share, to_frame
@@ -76,21 +80,25 @@ def crease_scores(model, data: str | Path) -> dict:
     T, pose = fr.align(T_in, mode="rigid")
     T0 = to_frame(fr, pose, T0_in)
     top = highest_band(model)
-    bands = [b.name for b in model.pipeline.bands]
-    codes = model.encode(T)
-    train_codes = model.encode(model.frame.align(synthesize(pdata.factors["train"])[0], mode="rigid")[0])
-    low_only = dict(codes)
-    for b in bands:
-        if b == top:
-            low_only[b] = np.broadcast_to(np.asarray(train_codes[b]).mean(axis=0), np.shape(codes[b])).copy()
-    H = {k: model.pipeline.split(v)[top] for k, v in (("T", T), ("T0", T0))}
+    train_codes = model.encode(fr.align(synthesize(pdata.factors["train"])[0], mode="rigid")[0])
+    mean_top = np.asarray(train_codes[top]).mean(axis=0)
 
-    def shares(X):
-        return {"crease_share": crease_share(X, T0, T),
-                "crease_share_high": crease_share(model.pipeline.split(X)[top], H["T0"], H["T"])}
+    def maps(M):
+        codes = model.encode(M)
+        low = {b: (np.broadcast_to(mean_top, np.shape(c)).copy() if b == top else c) for b, c in codes.items()}
+        return {"reconstruction": model.decode(codes), "low_code_alone": model.decode(low)}
 
-    return {"reconstruction": shares(model.decode(codes)), "low_code_alone": shares(model.decode(low_only)),
-            "controls": {"truth": crease_share(T, T0, T), "no_crease": crease_share(T0, T0, T)}, "n": int(f.n)}
+    X, X0 = maps(T), maps(T0)
+    hi = lambda A: model.pipeline.split(A)[top]  # noqa: E731
+    d_hi = hi(T) - hi(T0)
+    out = {}
+    for name in X:
+        out[name] = {"crease_share": crease_share(X[name] - X0[name] + T0, T0, T),
+                     "crease_share_high": crease_share(hi(X[name]) - hi(X0[name]) + hi(T0), hi(T0), hi(T0) + d_hi),
+                     "unpaired": crease_share(X[name], T0, T)}
+    out["controls"] = {"truth": crease_share(T, T0, T), "no_crease": crease_share(T0, T0, T)}
+    out["n"] = int(f.n)
+    return out
 
 
 def _prepared(folder: Path, prep: Path, rep: str, k: int, n_train: int) -> Path:
@@ -175,6 +183,34 @@ def table(results: str | Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def figure(results: str | Path, out: str | Path | None = None) -> Path:
+    """Test L1 and DAME* against the number of training meshes, one line per configuration
+    (``out`` default ``<results>/bend_curve.png``)."""
+    from spectralmesh.report.plotting import pyplot, save_figure
+
+    docs = [json.loads(p.read_text()) for p in sorted(Path(results).glob("n*_*.json"))]
+    if not docs:
+        raise SpectralMeshError(f"{results}: no bend-curve results (n*_*.json)")
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), dpi=120)
+    for config in [c for c in CONFIGS if any(d["config"] == c for d in docs)]:
+        rows = sorted((d["n_train"], d["test"]) for d in docs if d["config"] == config)
+        style = "-" if CONFIGS[config][2] != "pca" else "--"
+        for ax, m in zip(axes, METRICS[:2]):
+            ax.plot([r[0] for r in rows], [r[1][m] for r in rows], style, marker="o", label=config)
+    ns = sorted({d["n_train"] for d in docs})
+    for ax, m in zip(axes, METRICS[:2]):
+        ax.set_xscale("log")
+        ax.set_xticks(ns, [f"{n:,}" for n in ns])
+        ax.minorticks_off()
+        ax.set_xlabel("training meshes")
+        ax.set_ylabel(f"test {heading(m)}")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, ncol=2)
+    fig.suptitle("posed hands: networks (solid) against closed forms (dashed), by code size")
+    return save_figure(fig, Path(out) if out else Path(results) / "bend_curve.png")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m research.bend_curve", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -188,11 +224,14 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--epochs", type=int, default=15, help="the networks' epochs (steps grow with n)")
     r.add_argument("--device", default="auto")
     sub.add_parser("table").add_argument("results")
+    sub.add_parser("figure").add_argument("results")
     a = ap.parse_args(argv)
     try:
         if a.cmd == "run":
             for n in [int(x) for x in a.ns.split(",")]:
                 run_point(a.data, n, a.configs.split(","), a.work, a.results, k=a.k, epochs=a.epochs, device=a.device)
+        elif a.cmd == "figure":
+            print(f"wrote {figure(a.results)}")
         else:
             print(table(a.results), end="")
     except SpectralMeshError as e:

@@ -37,8 +37,8 @@ import numpy as np
 
 from .errors import SpectralMeshError
 from .spectral.bands import DEFAULT_K
-from .features import BASIS, PIPELINE, REPRESENTATIONS, BandSpec, FeaturePipeline
-from .prepared import ALIGNMENT, FEATURES, FORMAT, META, SPLITS, TEMPLATE, VERSION
+from .features import BandSpec, FeaturePipeline
+from .prepared import ALIGNMENT, FEATURES, FILES, META, SPLITS, prepared_meta
 
 
 def _say(msg: str) -> None:
@@ -49,8 +49,6 @@ def _say(msg: str) -> None:
 #: the frame's largest coordinate is 1) are identical: a millionth of the mesh's size is below any
 #: real deformation and above the rounding of float32 files (~6e-8)
 IDENTICAL_ATOL = 1e-6
-#: the files a prepared directory is made of (each checked to be writable before any work)
-_WRITES = (META, FEATURES, ALIGNMENT, TEMPLATE, PIPELINE, BASIS, REPRESENTATIONS)
 
 
 def _max_deviation(V, ids: np.ndarray, frame, chunk: int = 32) -> float:
@@ -288,7 +286,7 @@ def _prepare(s: _Settings) -> Path:
         if _reusable(s, od, _provenance(s, data, cut), staging):
             ok = True
             return out
-        OutputDir(out, overwrite=True).check(list(_WRITES))  # a directory in a file's place: refused now
+        OutputDir(out, overwrite=True).check(list(FILES))  # a directory in a file's place: refused now
         frame = check_distinct(data.ms.vertices, data.idx["train"], s.dataset, data.split_file)  # check_dataset's second half
         if cut.auto:
             _choose_k(s, cut, data, frame, staging)
@@ -513,33 +511,17 @@ def _stream_features(dataset, pool, pipe: FeaturePipeline, data: _Data, aligned,
 
 def _meta(s: _Settings, cut: _Cut, data: _Data, prov: dict, pipe: FeaturePipeline, frame, needs_basis: bool,
           k_computed: int | None, t_basis: float) -> dict:
-    """The content of prepared.json (fields: :mod:`spectralmesh.prepared`)."""
+    """The content of prepared.json (:func:`spectralmesh.prepared.prepared_meta`, the format's owner)."""
     from .provenance import digest
 
     ms = data.ms
-    return {
-        "format": FORMAT,
-        "version": VERSION,
-        "key": digest(prov),
-        "provenance": prov,
-        "dataset": str(s.dataset),
-        "n_meshes": len(ms),
-        "n_vertices": ms.n_vertices,
-        "n_faces": int(len(ms.faces)),
-        "k": cut.k if needs_basis else None,
-        "k_computed": k_computed,
-        "seed": s.seed,
-        "solver": s.solver,
-        "basis_seconds": t_basis,
-        "bands": [{"name": b.name, "representation": b.representation, "channels": pipe.reps[b.name].channels,
-                   "options": pipe.reps[b.name].config, "k_start": b.k_start, "k_stop": b.k_stop} for b in cut.bands],
-        "splits": data.split,
-        "names": ms.names,
-        "frame": frame.to_dict(),
-        "warnings": list(ms.warnings),
-        **({"k_choice": cut.k_choice} if cut.k_choice is not None else {}),
-        "units": "model frame: aligned to the training mean, scaled into [-1,1]^3 (input units = cube units / frame.scale)",
-    }
+    bands = [{"name": b.name, "representation": b.representation, "channels": pipe.reps[b.name].channels,
+              "options": pipe.reps[b.name].config, "k_start": b.k_start, "k_stop": b.k_stop} for b in cut.bands]
+    return prepared_meta(key=digest(prov), provenance=prov, dataset=str(s.dataset), n_meshes=len(ms),
+                         n_vertices=ms.n_vertices, n_faces=int(len(ms.faces)), k=cut.k if needs_basis else None,
+                         k_computed=k_computed, seed=s.seed, solver=s.solver, basis_seconds=t_basis, bands=bands,
+                         splits=data.split, names=ms.names, frame=frame.to_dict(), warnings=list(ms.warnings),
+                         k_choice=cut.k_choice)
 
 
 def _commit(od, staging: Path, pipe: FeaturePipeline, poses: dict, n_meshes: int, meta: dict) -> None:

@@ -21,7 +21,7 @@ import numpy as np
 
 from .data.splits import SPLITS  # noqa: F401  (the one split list, read by train.data and prepare)
 from .errors import SpectralMeshError
-from .features import TEMPLATE  # noqa: F401  (the prepared directory holds the pipeline's files)
+from .features import BASIS, PIPELINE, REPRESENTATIONS, TEMPLATE
 from .io.files import read_json
 from .io.schema import field, list_of, one_of, positive
 
@@ -31,6 +31,26 @@ SUPPORTED_VERSIONS = (1, 2)
 META = "prepared.json"
 FEATURES = "features.safetensors"
 ALIGNMENT = "alignment.safetensors"
+
+
+#: the files a prepared directory is made of: this format's and the pipeline's (features.py)
+FILES = (META, FEATURES, ALIGNMENT, TEMPLATE, PIPELINE, BASIS, REPRESENTATIONS)
+#: what prepared.json says of the coordinates its features are in
+UNITS = "model frame: aligned to the training mean, scaled into [-1,1]^3 (input units = cube units / frame.scale)"
+
+
+def prepared_meta(*, key: str, provenance: dict, dataset: str, n_meshes: int, n_vertices: int, n_faces: int,
+                  k: int | None, k_computed: int | None, seed: int, solver: str, basis_seconds: float,
+                  bands: list[dict], splits: dict, names: list[str], frame: dict, warnings: list[str],
+                  k_choice: dict | None = None) -> dict:
+    """The content of prepared.json (read back by :func:`read_prepared_meta`), in its field order."""
+    return {
+        "format": FORMAT, "version": VERSION, "key": key, "provenance": provenance, "dataset": dataset,
+        "n_meshes": n_meshes, "n_vertices": n_vertices, "n_faces": n_faces, "k": k, "k_computed": k_computed,
+        "seed": seed, "solver": solver, "basis_seconds": basis_seconds, "bands": bands, "splits": splits,
+        "names": names, "frame": frame, "warnings": warnings, **({"k_choice": k_choice} if k_choice is not None else {}),
+        "units": UNITS,
+    }
 
 
 def read_prepared_meta(path: str | Path) -> dict:

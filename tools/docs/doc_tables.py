@@ -50,6 +50,9 @@ SOURCE is a folder relative to the repository root (``docs/evaluation/ict150``),
     creases' and pores' energy above each k and their share of the high band, per part.
 ``crease-view``
     the studio's pose heat maps as a finger bends (SOURCE: ``tools/docs/anny_crease_view.py``'s JSON).
+``bend-curve``
+    networks against closed forms on posed hands by code size (:func:`research.bend_curve.table`):
+    every ``SOURCE/n<N>_<config>.json``.
 ``pose-maps``
     the scores of ``spectralmesh pose fit`` for every ``SOURCE/*.json`` (a copy of a pose map's
     ``pose_map.json``): synthesis, ceiling and floor on the test split, the code the pose explains.
@@ -426,6 +429,13 @@ def _crease_view_kind(root, source, opts):
 @table_kind("pose-maps")
 def _pose_maps_kind(root, source, opts):
     return pose_map_table(root / source), [f"`{source.rstrip('/')}/*.json`"]
+
+
+@table_kind("bend-curve")
+def _bend_curve_kind(root, source, opts):
+    from research.bend_curve import table as bend_table
+
+    return bend_table(root / source), [f"`{source.rstrip('/')}/n*_*.json`"]
 
 
 @table_kind("choose-k", ("part",))
