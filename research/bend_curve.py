@@ -62,6 +62,14 @@ CONFIGS: dict[str, tuple[str, str, str, dict]] = {
 }
 
 
+def paired_crease_share(XT: np.ndarray, XT0: np.ndarray, T: np.ndarray, T0: np.ndarray) -> float:
+    """<X(T) - X(T0), d> / ||d||^2 with d = T - T0, over all meshes: (P2) of
+    :func:`spectralmesh.eval.pose.crease_share` applied to X's change between the pair."""
+    from spectralmesh.eval.pose import crease_share
+
+    return crease_share(XT - XT0 + T0, T0, T)
+
+
 def crease_scores(model, data: str | Path) -> dict:
     """The crease shares of the test split, paired: with T the true meshes, T0 the same without
     creases and d = T - T0, the share <X(T) - X(T0), d> / ||d||^2 of the true crease change that a
@@ -80,8 +88,9 @@ def crease_scores(model, data: str | Path) -> dict:
     T, pose = fr.align(T_in, mode="rigid")
     T0 = to_frame(fr, pose, T0_in)
     top = highest_band(model)
-    train_codes = model.encode(fr.align(synthesize(pdata.factors["train"])[0], mode="rigid")[0])
-    mean_top = np.asarray(train_codes[top]).mean(axis=0)
+    sizes = model.code_sizes()
+    at = sum(sizes[b] for b in model.bands[:model.bands.index(top)])  # pose_data's codes: band order
+    mean_top = pdata.codes["train"][:, at:at + sizes[top]].mean(axis=0)
 
     def maps(M):
         codes = model.encode(M)
@@ -93,8 +102,8 @@ def crease_scores(model, data: str | Path) -> dict:
     d_hi = hi(T) - hi(T0)
     out = {}
     for name in X:
-        out[name] = {"crease_share": crease_share(X[name] - X0[name] + T0, T0, T),
-                     "crease_share_high": crease_share(hi(X[name]) - hi(X0[name]) + hi(T0), hi(T0), hi(T0) + d_hi),
+        out[name] = {"crease_share": paired_crease_share(X[name], X0[name], T, T0),
+                     "crease_share_high": paired_crease_share(hi(X[name]), hi(X0[name]), hi(T0) + d_hi, hi(T0)),
                      "unpaired": crease_share(X[name], T0, T)}
     out["controls"] = {"truth": crease_share(T, T0, T), "no_crease": crease_share(T0, T0, T)}
     out["n"] = int(f.n)
