@@ -21,7 +21,7 @@ demo: $(STAMP)
 # shapes that bend (docs/data_anny.md): 1,000 posed hands, their closed-form model, a pose map, the report
 demo-hand: $(STAMP)
 	$(BIN)/spectralmesh data anny --part hand --n 1000 --seed 0 --quiet --overwrite --out runs/demo_hand/data
-	$(BIN)/spectralmesh prepare runs/demo_hand/data --k auto --quiet --overwrite --out runs/demo_hand/prep
+	$(BIN)/spectralmesh prepare runs/demo_hand/data --k 135 --align fixed --quiet --overwrite --out runs/demo_hand/prep
 	$(BIN)/spectralmesh train runs/demo_hand/prep --preset pca --overwrite --out runs/demo_hand/model
 	$(BIN)/spectralmesh pose fit --model runs/demo_hand/model --overwrite --out runs/demo_hand/pose
 	$(BIN)/spectralmesh evaluate runs/demo_hand/data --preset pca --variants spectral_pca,pca64 --k 135 --quiet --overwrite --out runs/demo_hand/eval

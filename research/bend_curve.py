@@ -57,6 +57,8 @@ CONFIGS: dict[str, tuple[str, str, str, dict]] = {
                    {"latent_channels": 2, "gamma": 0.0}),
     "quick16_s1": ("default network (quick), 16 + 16, γ = 1, seed 1", "euclidean_std", "quick",
                    {"latent_channels": 2, "seed": 1}),
+    "quick8_s1": ("default network (quick), 8 + 8, γ = 1, seed 1", "euclidean_std", "quick",
+                  {"latent_channels": 1, "seed": 1}),
     "paper8": ("paper preset on the normalised DR, 8 + 8", "dr_norm", "paper", {"latent_channels": 1}),
     "paper16": ("paper preset on the normalised DR, 16 + 16", "dr_norm", "paper", {"latent_channels": 2}),
 }

@@ -119,7 +119,7 @@ requires_anny = pytest.mark.skipif(_anny_missing() is not None, reason=str(_anny
 @pytest.fixture(scope="session")
 def anny_hands(tmp_path_factory):
     """60 posed hands of ``data anny`` (seed 0), prepared (k = 40), the closed-form model on them
-    and its ridge pose map: what the articulated-shape tests work on (seconds; the anny rig
+    and its ridge pose map on the local features: what the articulated-shape tests work on (seconds; the anny rig
     builds in about a second once its caches exist, two minutes the first time on a machine)."""
     why = _anny_missing()
     if why:
@@ -135,5 +135,5 @@ def anny_hands(tmp_path_factory):
     model = root / "model"
     train(prep, model, preset="pca", device="cpu", progress=False, cache_dir=root / "cache", log=lambda s: None)
     pose = root / "pose"
-    fit(model, pose, data=data, log=lambda s: None)
+    fit(model, pose, data=data, log=lambda s: None)  # a rigid frame: the local features (auto)
     return {"root": root, "data": data, "prep": prep, "model": model, "pose": pose}

@@ -143,6 +143,22 @@ def cuts_of(bands: Sequence[BandSpec]) -> tuple[list[int], list[str]]:
     return [b.k_start for b in order[1:]], [b.name for b in order]
 
 
+def _frame_motion(frame_doc: dict, where) -> dict:
+    """The ``motion`` and ``centre`` of a pipeline.json frame record (absent: rigid, section 4.1)."""
+    from .geometry.alignment import MOTIONS
+
+    motion = frame_doc.get("motion", "rigid")
+    if motion not in MOTIONS:
+        raise SpectralMeshError(f"{where}: frame motion {motion!r}: choose from {', '.join(MOTIONS)}")
+    if motion == "rigid":
+        return {}
+    c = frame_doc.get("centre")
+    if (not isinstance(c, list) or len(c) != 3
+            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) for x in c)):
+        raise SpectralMeshError(f"{where}: a fixed frame needs 'centre', three finite numbers")
+    return {"motion": motion, "centre": np.asarray(c, dtype=np.float64)}
+
+
 class FeaturePipeline:
     """Frame, basis, band cuts and fitted representations: P <-> {band: F_band}.
 
@@ -334,7 +350,8 @@ class FeaturePipeline:
         size_range = frame_doc.get("size_range", [1.0, 1.0])
         frame = Frame(mean=np.asarray(t["mean"], np.float64), scale=float(scale),
                       size_range=(float(size_range[0]), float(size_range[1])),
-                      iterations=int(frame_doc.get("iterations", 0)), fitted_on=str(frame_doc.get("fitted_on", "all")))
+                      iterations=int(frame_doc.get("iterations", 0)), fitted_on=str(frame_doc.get("fitted_on", "all")),
+                      **_frame_motion(frame_doc, pj))
         ra = read_tensors(folder / REPRESENTATIONS)
         reps = {}
         for name, cfg in reps_doc.items():

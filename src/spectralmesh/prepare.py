@@ -60,14 +60,14 @@ def _max_deviation(V, ids: np.ndarray, frame, chunk: int = 32) -> float:
     return dev
 
 
-def check_distinct(V, train: np.ndarray, where: str | Path, split_file: Path | None = None):
+def check_distinct(V, train: np.ndarray, where: str | Path, split_file: Path | None = None, motion: str = "rigid"):
     """The model frame fitted on the training meshes ``V[train]`` (:func:`~spectralmesh.geometry.
     alignment.fit_frame`, section 4.1); refused when they are all identical after alignment
     (within :data:`IDENTICAL_ATOL`): there is no deformation to model."""
     from .geometry.alignment import fit_frame
 
     train = np.asarray(train, dtype=np.int64)
-    frame = fit_frame(V, index=train)
+    frame = fit_frame(V, index=train, motion=motion)
     if _max_deviation(V, train, frame) <= IDENTICAL_ATOL:
         rest = np.setdiff1d(np.arange(len(V)), train)
         if len(rest) == 0 or _max_deviation(V, rest, frame) <= IDENTICAL_ATOL:
@@ -94,14 +94,16 @@ def check_dataset(ms, dataset: str | Path, seed: int = 0):
 
 
 def provenance_of(ms, split: dict[str, list[str]], bands: Sequence[BandSpec], k: int, seed: int, solver: str,
-                  k_choice: dict | None = None) -> dict:
+                  k_choice: dict | None = None, align: str = "rigid") -> dict:
     """What a prepared directory is made from (see :mod:`spectralmesh.provenance`); ``k_choice``:
-    the criterion and options of ``k="auto"`` (absent for a fixed k)."""
+    the criterion and options of ``k="auto"`` (absent for a fixed k); ``align``: the frame's
+    motion (:data:`spectralmesh.geometry.alignment.MOTIONS`; recorded only when not rigid)."""
     from .provenance import array_digest, digest, record
 
     auto = {} if k_choice is None else {"k_choice": k_choice}
     return record(dataset=array_digest([ms.vertices, ms.faces], extra=ms.names), split=digest(split),
-                  k=int(k), seed=int(seed), solver=solver, bands=[asdict(b) for b in bands], frame="train", **auto)
+                  k=int(k), seed=int(seed), solver=solver, bands=[asdict(b) for b in bands], frame="train", **auto,
+                  **({} if align == "rigid" else {"align": align}))
 
 
 def bands_cut_at(bands: Sequence[BandSpec] | None):
@@ -172,7 +174,7 @@ def prepare(dataset: str | Path, out: str | Path, k: int | str | None = DEFAULT_
             seed: int = 0, solver: str = "auto", cache_dir: str | Path | None = None, force: bool = False,
             progress: bool = True, overwrite: bool = False, say: Callable[[str], None] | None = None,
             workers: int | None = None, use_cache: bool = True, k_criterion: str | None = None,
-            k_options: dict | None = None) -> Path:
+            k_options: dict | None = None, align: str = "rigid") -> Path:
     """Prepare ``dataset`` (a folder of registered meshes) into ``out``; reuse ``out`` if up to date.
 
     Streaming: the meshes are read into a memory-mapped staging file, and every later step
@@ -189,13 +191,17 @@ def prepare(dataset: str | Path, out: str | Path, k: int | str | None = DEFAULT_
     ``k="auto"``: the cut of the two ``bands`` is chosen by the criterion ``k_criterion`` (default
     ``energy``) with ``k_options`` (e.g. ``{"energy": 0.99, "k_max": 1000}``; see
     :mod:`spectralmesh.spectral.k_criteria`), recorded as prepared.json's ``k_choice``.
+    ``align``: ``rigid`` (each mesh's centroid and rotation taken out, section 4.1) or ``fixed``
+    (the data set's own frame kept, one centre for all; for meshes of a rig with its root fixed;
+    :mod:`spectralmesh.geometry.alignment`).
     """
     from .cache import deferred_writes
     from .cpus import core_count
 
     settings = _Settings(dataset=dataset, out=out, k=k, bands=bands, seed=seed, solver=solver, cache_dir=cache_dir,
                          force=force, progress=progress, overwrite=overwrite, say=say or _say,
-                         workers=workers or core_count(), k_criterion=k_criterion, k_options=k_options)
+                         workers=workers or core_count(), k_criterion=k_criterion, k_options=k_options,
+                         align=align)
     with deferred_writes(commit=use_cache):
         return _prepare(settings)
 
@@ -219,6 +225,7 @@ class _Settings:
     workers: int
     k_criterion: str | None
     k_options: dict | None
+    align: str = "rigid"
 
 
 @dataclass
@@ -287,7 +294,8 @@ def _prepare(s: _Settings) -> Path:
             ok = True
             return out
         OutputDir(out, overwrite=True).check(list(FILES))  # a directory in a file's place: refused now
-        frame = check_distinct(data.ms.vertices, data.idx["train"], s.dataset, data.split_file)  # check_dataset's second half
+        frame = check_distinct(data.ms.vertices, data.idx["train"], s.dataset, data.split_file,  # check_dataset's second half
+                               motion=s.align)
         if cut.auto:
             _choose_k(s, cut, data, frame, staging)
         prov = _provenance(s, data, cut)
@@ -393,7 +401,7 @@ def _cut_at_data(cut: _Cut, ms, meta_path: Path, needs_basis: bool) -> None:
 
 def _provenance(s: _Settings, data: _Data, cut: _Cut) -> dict:
     """:func:`provenance_of` the call's data set, split and cut."""
-    return provenance_of(data.ms, data.split, cut.bands, cut.k, s.seed, s.solver, k_choice=cut.k_request)
+    return provenance_of(data.ms, data.split, cut.bands, cut.k, s.seed, s.solver, k_choice=cut.k_request, align=s.align)
 
 
 def _reusable(s: _Settings, od, prov: dict, staging: Path) -> bool:

@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from conftest import requires_anny
 
@@ -52,7 +53,9 @@ def test_mlp_pose_map_fits_and_reloads(anny_hands, tmp_path):
     a, b = pm.predict(f.pose_deg, f.phenotype), back.predict(f.pose_deg, f.phenotype)
     for band in a:
         np.testing.assert_array_equal(a[band], b[band])
-    assert pm.meta["mlp"]["best_epoch"] > 0
+    info = pm.meta["mlp"]
+    assert info["val_code_mse"] <= info["val_code_mse_start"]  # never worse than its ridge start
+    assert "W" in back.arrays and back.feature_set == "local"  # auto on a rigid frame
 
 
 @requires_anny
@@ -111,3 +114,96 @@ def test_skinned_like_carries_a_rest_mesh_as_the_rig_skins_it(anny_hands):
     np.testing.assert_allclose(crease, truth, atol=1e-9)
     s, Rm, t = similarity(A[0], R_in[0])  # the helper: an exact similarity is recovered
     np.testing.assert_allclose(s * A[0] @ Rm.T + t, R_in[0], atol=1e-10)
+
+
+@requires_anny
+def test_skinned_vertices_are_linear_in_the_world_features_not_in_the_local_ones():
+    """The premise of the ``world`` features: for one rest mesh, LBS is affine in the posed bones'
+    world motion (Rig.bone_motion) to round-off; in the local vec(R - I) it is not (a control)."""
+    from spectralmesh.apps.pose import features, n_features
+    from spectralmesh.data.anny_rig import rig
+    from spectralmesh.data.poses import part_spec, sample_pose
+
+    spec, r = part_spec("hand"), rig("hand")
+    n = 80
+    ph = np.tile([[0.3, 0.6, 0.5, 0.4, 0.7, 0.5][:len(spec.phenotypes)]], (n, 1))
+    a = sample_pose(spec, n, np.random.default_rng(4))
+    V, P = r.rest(ph[:1])
+    Y = r.skin(np.repeat(V, n, 0), np.repeat(P, n, 0), a).reshape(n, -1)
+    size = np.abs(Y).max()
+    for name, tol in (("world", 1e-9), ("local", None)):
+        X = features(spec, a, ph, name)
+        assert X.shape == (n, n_features("hand", name))
+        X1 = np.concatenate([np.ones((n, 1)), X], axis=1)
+        res = np.abs(X1 @ np.linalg.lstsq(X1, Y, rcond=None)[0] - Y).max() / size
+        if tol:
+            assert res < tol, res
+        else:
+            assert res > 1e-3, res
+
+
+@requires_anny
+def test_decoder_metric_gives_the_decoded_distance(anny_hands):
+    """||(z - z') T|| = ||decode(z) - decode(z')|| for the closed-form (linear) model."""
+    from spectralmesh.apps.model import MeshModel
+    from spectralmesh.apps.pose import decoder_metric
+
+    model = MeshModel.load(anny_hands["model"])
+    sizes = model.code_sizes()
+    c = sum(sizes.values())
+    z0 = np.zeros(c)
+    T = decoder_metric(model, z0)
+    rng = np.random.default_rng(1)
+    Z = rng.normal(size=(6, c))
+
+    def dec(z):
+        out, s = {}, 0
+        for b in model.bands:
+            out[b] = z[:, s:s + sizes[b]]
+            s += sizes[b]
+        return np.asarray(model.decode(out), np.float64).reshape(len(z), -1)
+
+    D = dec(Z)
+    got = np.linalg.norm((Z[:3] - Z[3:]) @ T, axis=1)
+    want = np.linalg.norm(D[:3] - D[3:], axis=1)
+    np.testing.assert_allclose(got, want, rtol=1e-4)
+
+
+@requires_anny
+def test_pose_map_refuses_a_feature_set_it_does_not_know(anny_hands, tmp_path):
+    import shutil
+
+    from spectralmesh.apps.pose import PoseMap
+    from spectralmesh.errors import SpectralMeshError
+
+    d = tmp_path / "pm"
+    shutil.copytree(anny_hands["pose"], d)
+    doc = json.loads((d / "pose_map.json").read_text())
+    assert doc["feature_set"] == "local"
+    for bad, msg in (("spin", "feature_set 'spin'"), ("world", "features, the world features of a hand are")):
+        (d / "pose_map.json").write_text(json.dumps({**doc, "feature_set": bad}))
+        with pytest.raises(SpectralMeshError, match=msg):
+            PoseMap.load(d)
+
+
+@requires_anny
+def test_a_fixed_frame_model_gets_the_world_features_by_default(anny_hands, tmp_path, capsys):
+    """`prepare --align fixed` then `pose fit` (features auto): world; scored and stored with its frame."""
+    from spectralmesh.cli import main
+
+    prep, model, pose = tmp_path / "prep", tmp_path / "model", tmp_path / "pose"
+    assert main(["prepare", str(anny_hands["data"]), "--k", "40", "--align", "fixed", "--out", str(prep), "--quiet",
+                 "--no-cache"]) == 0
+    assert main(["train", str(prep), "--preset", "pca", "--out", str(model)]) == 0
+    assert main(["pose", "fit", "--model", str(model), "--out", str(pose)]) == 0
+    assert "ridge, world features" in capsys.readouterr().out
+    doc = json.loads((pose / "pose_map.json").read_text())
+    assert doc["feature_set"] == "world" and doc["frame"] == "fixed" and doc["n_features"] == n_world("hand")
+    assert main(["pose", "fit", "--model", str(model), "--features", "spin", "--out", str(tmp_path / "x")]) == 2
+    assert "--features: invalid choice" in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
+def n_world(part):
+    from spectralmesh.apps.pose import n_features
+
+    return n_features(part, "world")

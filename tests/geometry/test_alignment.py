@@ -95,3 +95,39 @@ def test_collapsed_mesh_is_an_error(faces12):
     fr = fit_frame(V[:9])
     with pytest.raises(SpectralMeshError, match="collapsed"):
         fr.align(np.zeros_like(V[:1]))
+
+
+def test_fixed_frame_keeps_the_sets_own_frame(faces12):
+    """motion="fixed": one centre, no rotation; a rigid motion of a mesh is kept (a rigid frame
+    takes it out); the training set fills the cube; unalign inverts align; the record round-trips."""
+    from spectralmesh.geometry.alignment import Frame
+
+    V, _ = faces12
+    fr = fit_frame(V[:9], motion="fixed")
+    assert fr.motion == "fixed" and fr.iterations == 0
+    np.testing.assert_allclose(fr.centre, V[:9].mean(axis=1).mean(axis=0), rtol=1e-12)
+    A, pose = fr.align(V)
+    np.testing.assert_allclose(A, (V - fr.centre) * fr.scale, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(fr.mean, A[:9].mean(axis=0), atol=1e-12)
+    assert np.isclose(np.abs(A[:9]).max(), 1.0)
+    assert np.abs(fr.unalign(A, pose) - V).max() <= 1e-12 * np.abs(V).max()
+    moved = _moved(V[9:10], seed=2, scale=0.01)
+    B_fixed, _ = fr.align(moved)
+    B_rigid, _ = fit_frame(V[:9]).align(moved)
+    A_rigid, _ = fit_frame(V[:9]).align(V[9:10])
+    assert np.abs(B_fixed - A[9:10]).max() > 1e-2  # the motion stays in a fixed frame
+    assert np.abs(B_rigid - A_rigid).max() < 1e-9  # and is taken out by a rigid one
+    d = fr.to_dict()
+    assert d["motion"] == "fixed" and len(d["centre"]) == 3 and "motion" not in fit_frame(V[:9]).to_dict()
+    back = Frame(mean=fr.mean, scale=fr.scale, motion=d["motion"], centre=np.array(d["centre"]))
+    np.testing.assert_array_equal(back.align(V)[0], A)
+
+
+def test_frame_motion_is_checked(faces12):
+    from spectralmesh.geometry.alignment import Frame
+
+    V, _ = faces12
+    with pytest.raises(SpectralMeshError, match="frame motion 'spin'"):
+        fit_frame(V[:9], motion="spin")
+    with pytest.raises(SpectralMeshError, match="needs a finite centre"):
+        Frame(mean=V[0], scale=1.0, motion="fixed")

@@ -172,3 +172,38 @@ def test_three_bands_prepared_and_round_trip(ict_dataset20, tmp_path):
     parts = pipe.split(A)
     coef = pipe.basis.U.T @ (pipe.basis.mass[:, None] * (parts["mid"][0] - pipe.mean))
     assert np.abs(coef[:20]).max() < 1e-8 * np.abs(coef[20:100]).max()  # mid holds eigenvectors 20..99 only
+
+
+def test_align_fixed_keeps_the_data_frame_and_is_recorded(ict_dataset20, tmp_path, capsys):
+    """`prepare --align fixed`: no per-mesh rotation or centroid (geometry.alignment), recorded in
+    prepared.json and pipeline.json, loaded back, and a change of --align is a new preparation."""
+    from spectralmesh.cli import main
+    from spectralmesh.data.meshset import MeshSet
+
+    out = tmp_path / "fixed"
+    assert main(["prepare", str(ict_dataset20), "--k", "30", "--align", "fixed", "--out", str(out), "--quiet",
+                 "--no-cache"]) == 0
+    meta = read_prepared_meta(out)
+    assert meta["frame"]["motion"] == "fixed" and meta["provenance"]["align"] == "fixed"
+    pipe = FeaturePipeline.load(out)
+    assert pipe.frame.motion == "fixed"
+    ms = MeshSet.from_folder(ict_dataset20)
+    name = meta["splits"]["test"][0]
+    V = np.asarray(ms.vertices[ms.names.index(name)], np.float64)
+    np.testing.assert_allclose(load_aligned(out, "test")[meta["splits"]["test"].index(name)],
+                               (V - pipe.frame.centre) * pipe.frame.scale, atol=1e-5)  # float32 on disk
+    capsys.readouterr()
+    assert main(["prepare", str(ict_dataset20), "--k", "30", "--out", str(out), "--quiet", "--no-cache"]) == 2
+    assert "--overwrite" in capsys.readouterr().err  # another preparation (rigid) is not silently reused
+    assert main(["prepare", str(ict_dataset20), "--align", "spin", "--out", str(tmp_path / "x")]) == 2
+    assert "--align: invalid choice: 'spin'" in capsys.readouterr().err and not (tmp_path / "x").exists()
+    from spectralmesh.errors import SpectralMeshError
+
+    pj = out / "pipeline.json"
+    doc = json.loads(pj.read_text())
+    for frame, msg in (({**doc["frame"], "motion": "spin"}, "frame motion 'spin'"),
+                       ({**doc["frame"], "centre": [0.0, "x", 1.0]}, "a fixed frame needs 'centre'")):
+        pj.write_text(json.dumps({**doc, "frame": frame}))
+        with pytest.raises(SpectralMeshError, match=msg) as e:
+            FeaturePipeline.load(out)
+        assert str(pj) in str(e.value)

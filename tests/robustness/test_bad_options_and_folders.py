@@ -103,6 +103,11 @@ def prepare_k_steps_with_closed_form_preset(w):
 
 
 @case
+def prepare_align_unknown(w):
+    return Case(_prepare(w, "--align", "procrustes"), says=("--align", "procrustes"), out=w.root / "p")
+
+
+@case
 def interpolate_weights_with_steps(w):
     return Case(["interpolate", "--model", str(w.good["model3"]), *_meshes(w), "--out", str(w.root / "i"),
                  "--weights", "mid=0.5", "--steps", "3"], says=("--steps", "--weights"), out=w.root / "i")

@@ -120,12 +120,32 @@ def pose_fit_out_is_the_model(w):
                 out=None, says=("is an input of this command",))
 
 
-@case
-def pose_fit_bad_kind(w):
+def _fit_option(w, option: str, value: str) -> Case:
     _need_anny(w)
     out = w.root / "pm"
-    return Case(["pose", "fit", "--model", str(w.good["hand_model"]), "--kind", "forest", "--out", str(out)],
-                out=out, says=("--kind", "forest"))
+    return Case(["pose", "fit", "--model", str(w.good["hand_model"]), option, value, "--out", str(out)],
+                out=out, says=(option, value))
+
+
+@case
+def pose_fit_bad_kind(w):
+    return _fit_option(w, "--kind", "forest")
+
+
+@case
+def pose_fit_bad_features(w):
+    return _fit_option(w, "--features", "global")
+
+
+@case
+def pose_map_with_an_unknown_feature_set(w):
+    _need_anny(w)
+    pm = w.copy("hand_pose")
+    doc = json.loads((pm / "pose_map.json").read_text())
+    (pm / "pose_map.json").write_text(json.dumps({**doc, "feature_set": "global"}))
+    c = _synth(w, _pose(w, {"pose": {"finger2-1.R": {"flex": 40}}}), pose_map=pm)
+    c.says = ("pose_map.json", "feature_set 'global'")
+    return c
 
 
 @case

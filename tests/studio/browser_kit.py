@@ -1,5 +1,6 @@
 """What the studio's browser tests share (importable as ``browser_kit``): the system Chromium,
-why a browser test must skip, waiting, and reading the 3D view off the screen."""
+why a browser test must skip, waiting, moving a slider, and reading the 3D view off the screen.
+The docs' studio screenshots (``python -m tools.docs.studio_pictures``) drive the page with it too."""
 from __future__ import annotations
 
 import io
@@ -50,6 +51,13 @@ def drawn(img: np.ndarray, share: float = 0.05) -> bool:
 
 def changed(a: np.ndarray, b: np.ndarray) -> bool:
     return float((np.abs(a - b).sum(axis=2) > 24).mean()) > 0.002
+
+
+def press(page, handle, key: str) -> None:
+    """Move a viser (Mantine) slider ``handle`` as a person with a keyboard would (``End``: its maximum)."""
+    thumb = page.locator(f'[id="{handle._impl.uuid}"] [role=slider]')
+    thumb.focus()
+    page.keyboard.press(key)
 
 
 def open_studio_page(browser, url: str):

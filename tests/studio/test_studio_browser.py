@@ -5,15 +5,10 @@ Asserts (a) the server decoded the codes the page asked for, (b) the exported me
 the start in the expected band only (gamma = 0: section 5, eq. 9), (c) screenshots are not
 blank and change after a move. Needs Debian's ``chromium`` (``apt-get install chromium``; CI's
 ``.ci/run`` installs it) and ``playwright`` (driving the system browser); skipped with a message
-otherwise. ``SPECTRALMESH_STUDIO_SCREENSHOT=path.png`` keeps the last screenshot (docs/studio.png);
-``SPECTRALMESH_STUDIO_MODEL=RUN`` runs it on another model (e.g. the demo's; band-only exactly at
-gamma = 0, mostly the moved band otherwise).
+otherwise. The docs' screenshots of the same page (docs/studio.png, docs/studio_high.png) are
+written by ``python -m tools.docs.studio_pictures``.
 """
 from __future__ import annotations
-
-import os
-import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,6 +16,7 @@ import pytest
 from browser_kit import CHROMIUM, LAUNCH_ARGS, browser_missing, open_studio_page
 from browser_kit import changed as _changed
 from browser_kit import drawn as _drawn
+from browser_kit import press as _press
 from browser_kit import view as _view
 from browser_kit import wait as _wait
 
@@ -41,21 +37,6 @@ def _band_shares(model, D: np.ndarray) -> dict[str, float]:
     return {b: v / tot for b, v in e.items()}
 
 
-def _press(page, handle, key: str) -> None:
-    """Move a viser (Mantine) slider as a person with a keyboard would."""
-    thumb = page.locator(f'[id="{handle._impl.uuid}"] [role=slider]')
-    thumb.focus()
-    page.keyboard.press(key)
-
-
-def _keep(shot: Path, variable: str) -> None:
-    """Copy a screenshot to the path in environment ``variable`` (docs/ pictures), if set."""
-    target = os.environ.get(variable)
-    if target:
-        Path(target).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(shot, target)
-
-
 def _open(browser, studio):
     """A page on the studio, once it is ready (connected, panel built, first decode shown, mesh drawn)."""
     page = open_studio_page(browser, studio.url)
@@ -64,27 +45,23 @@ def _open(browser, studio):
 
 
 @pytest.fixture()
-def studio(request, tmp_path):
-    """The studio on the tiny gamma-0 model, or on ``$SPECTRALMESH_STUDIO_MODEL`` (a gamma-0 model
-    directory whose prepared directory is still there, e.g. for the README screenshot)."""
-    from spectralmesh.apps.model import MeshModel
+def studio(model_g0, tmp_path):
+    """The studio on the tiny gamma-0 model."""
     from spectralmesh.studio.server import Studio
     from spectralmesh.studio.state import StudioState
 
-    run = os.environ.get("SPECTRALMESH_STUDIO_MODEL")
-    model = MeshModel.load(run) if run else request.getfixturevalue("model_g0")
-    st = StudioState(model, out=tmp_path / "exports")
+    st = StudioState(model_g0, out=tmp_path / "exports")
     s = Studio(st, port=0)
     yield s
     s.stop()
 
 
-def test_studio_in_headless_chromium(studio, tmp_path):
+def test_studio_in_headless_chromium(studio):
     from spectralmesh.io import read_mesh
 
     st, model = studio.state, studio.state.model
     assert st.base_id == "train:0"
-    exact = st.gamma == 0.0  # gamma = 0: each decoder sees only its band's code (section 5)
+    assert st.gamma == 0.0  # gamma = 0: each decoder sees only its band's code (section 5)
     start = st.start.copy()
     low0 = st.codes["low"].copy()
     with sync_playwright() as p:
@@ -109,10 +86,7 @@ def test_studio_in_headless_chromium(studio, tmp_path):
             D = X - st.export_frame(start)[0]  # the change, in the export's (data) units
             assert np.abs(D).max() > 1e-3
             share = _band_shares(model, D)
-            if exact:
-                assert share["low"] > 1 - 1e-6 and share["high"] < 1e-6, share  # (b): the low band only
-            else:  # with conditioning the high band follows a little; the change is the low band's
-                assert share["low"] > 0.9, share
+            assert share["low"] > 1 - 1e-6 and share["high"] < 1e-6, share  # (b): the low band only
 
             # --- the heat map of the change from the start, with its colour bar
             n = studio.frames
@@ -120,8 +94,6 @@ def test_studio_in_headless_chromium(studio, tmp_path):
             page.get_by_text("change from the start mesh").first.wait_for(timeout=30_000)
             _wait(lambda: studio.frames > n and studio.heat.visible, 30, "the heat-map frame")
             _wait(lambda: _changed(shot1, _view(page)), 30, "the heat map on screen")
-            full = tmp_path / "studio.png"
-            page.screenshot(path=str(full))  # the low-band edit and its heat map (docs/studio.png)
             shot2 = _view(page)
             assert _drawn(shot2)  # (c)
 
@@ -136,10 +108,7 @@ def test_studio_in_headless_chromium(studio, tmp_path):
             _wait(lambda: len(st.exports) == 2, 30, "the second export")
             D = read_mesh(st.exports[1]).vertices - st.export_frame(start)[0]
             share = _band_shares(model, D)
-            if exact:
-                assert share["high"] < 1e-6, share  # (b): A's fine detail kept exactly at gamma 0
-            else:
-                assert share["low"] > 0.9, share
+            assert share["high"] < 1e-6, share  # (b): A's fine detail kept exactly at gamma 0
 
             # --- alpha (high band) to 1: both codes are B's
             _press(page, studio.alpha, "End")
@@ -154,15 +123,13 @@ def test_studio_in_headless_chromium(studio, tmp_path):
             assert studio.errors == 0
         finally:
             browser.close()
-    _keep(full, "SPECTRALMESH_STUDIO_SCREENSHOT")
 
 
-def test_high_band_slider_moves_the_detail(studio, tmp_path):
+def test_high_band_slider_moves_the_detail(studio):
     """A high-band slider (issue 20): the decode follows it, the change shows on screen and lies in
-    the high band (exactly at gamma = 0). ``SPECTRALMESH_STUDIO_SCREENSHOT_HIGH=path.png`` keeps the
-    screenshot with the heat map of the change (docs/studio_high.png, from the demo's model)."""
+    the high band (exactly at gamma = 0)."""
     st, model = studio.state, studio.state.model
-    exact = st.gamma == 0.0
+    assert st.gamma == 0.0
     high0 = st.codes["high"].copy()
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=LAUNCH_ARGS)
@@ -178,13 +145,10 @@ def test_high_band_slider_moves_the_detail(studio, tmp_path):
                   and studio.pushed_serial >= st.last.serial, 30, "the decode of the moved high slider")
             np.testing.assert_array_equal(st.decoded_codes["low"], st.library["train:0"].codes["low"])
             _wait(lambda: _changed(shot0, _view(page)), 30, "the high-band change on screen")
-            full = tmp_path / "studio_high.png"
-            page.screenshot(path=str(full))
             D = st.current - start
             assert np.abs(D).max() > 0
             share = _band_shares(model, D)
-            assert share["high"] > (1 - 1e-6 if exact else 0.5), share
+            assert share["high"] > 1 - 1e-6, share
             assert studio.errors == 0
         finally:
             browser.close()
-    _keep(full, "SPECTRALMESH_STUDIO_SCREENSHOT_HIGH")

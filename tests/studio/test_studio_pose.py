@@ -7,15 +7,11 @@ skinning weight is on the finger's bones) and the state is ``model.decode(pm.pre
 the heat map compares with the synthesised rest pose of the same phenotype; page values are
 checked like every other studio value; the rest-pose button; ``--model`` beside ``--pose-map``
 must be the pose map's model. The page itself: over viser's websocket protocol, and in headless
-Chromium (skipped like tests/workflows/test_studio_browser.py without Chromium or playwright;
-``SPECTRALMESH_STUDIO_POSE_SCREENSHOT=path.png`` keeps a screenshot of the bent finger with its
-heat map, a picture for the docs; ``SPECTRALMESH_STUDIO_POSE_MAP=POSEMAP`` runs that test on another
-hand pose map, e.g. one of a larger set, whose model folder is still there).
+Chromium (skipped like tests/studio/test_studio_browser.py without Chromium or playwright).
 """
 from __future__ import annotations
 
 import logging
-import os
 import shutil
 from pathlib import Path
 
@@ -304,20 +300,13 @@ def test_pose_sliders_over_the_websocket(studio, hands, caplog):
 
 
 @pytest.fixture()
-def page_studio(request, tmp_path):
-    """The studio (heat map on) on the module's pose map, or on ``$SPECTRALMESH_STUDIO_POSE_MAP``."""
+def page_studio(hands, tmp_path):
+    """The studio (heat map on) on the module's pose map."""
     pytest.importorskip("viser")
-    from spectralmesh.apps.pose import PoseMap
     from spectralmesh.studio.server import Studio
     from spectralmesh.studio.state import StudioState
 
-    other = os.environ.get("SPECTRALMESH_STUDIO_POSE_MAP")
-    if other:
-        pm = PoseMap.load(other)
-        model = pm.load_model()
-    else:
-        hands = request.getfixturevalue("hands")
-        pm, model = hands["pm"], hands["model"]
+    pm, model = hands["pm"], hands["model"]
     s = Studio(StudioState(model, out=tmp_path / "exports", pose_map=pm), port=0, heatmap=True)
     yield s
     s.stop()
@@ -355,10 +344,6 @@ def test_finger_slider_in_headless_chromium(page_studio):
             assert moved[on].mean() > 2.0 * moved[~on].mean()
             _wait(lambda: _changed(shot0, _view(page)), 30, "the bent finger on screen")
             assert _drawn(_view(page), 0.02) and studio.errors == 0
-            target = os.environ.get("SPECTRALMESH_STUDIO_POSE_SCREENSHOT")
-            if target:
-                Path(target).parent.mkdir(parents=True, exist_ok=True)
-                page.screenshot(path=target)
             # the crease view: the heat against the rest pose skinned to this pose (what the model adds)
             from spectralmesh.studio.pose import HEAT_AGAINST
 
@@ -368,10 +353,6 @@ def test_finger_slider_in_headless_chromium(page_studio):
             page.get_by_text("skinned to this pose").first.wait_for(timeout=30_000)
             _wait(lambda: studio.frames > frames and _changed(shot1, _view(page)), 30, "the crease view on screen")
             assert studio.errors == 0
-            target = os.environ.get("SPECTRALMESH_STUDIO_POSE_CREASE_SCREENSHOT")
-            if target:
-                Path(target).parent.mkdir(parents=True, exist_ok=True)
-                page.screenshot(path=target)
         finally:
             browser.close()
 

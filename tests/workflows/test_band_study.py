@@ -15,7 +15,6 @@ def multi8(tmp_path_factory, ict_root):
 
 def test_k_sweep_and_three_bands(multi8, tmp_path, monkeypatch, capsys):
     from spectralmesh.cli import main
-    from spectralmesh.workflows.band_study import doc_table
 
     monkeypatch.setenv("SPECTRALMESH_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "study"
@@ -32,8 +31,9 @@ def test_k_sweep_and_three_bands(multi8, tmp_path, monkeypatch, capsys):
         assert r["swap"]["oracle_share"]["high"]["detail"] > 0.5 > abs(r["swap"]["oracle_share"]["high"]["identity"])
     # the two-band set of 30 and the three-band set share their top band [30, N): the same oracle
     assert res["rows"][1]["swap"]["oracle_share"]["high"] == pytest.approx(res["rows"][2]["swap"]["oracle_share"]["high"])
-    assert "| 10,30 | high, mid, low | 32 + 32 + 32 | pca |" in doc_table(out, "quality")
-    assert "| 10,30 | 32 + 32 + 32 | pca | mid |" in doc_table(out, "swaps")
+    three = res["rows"][2]
+    assert three["preset"] == "pca" and three["code_sizes"] == {"high": 32, "mid": 32, "low": 32}
+    assert set(three["swap"]["bands"]) == {"high", "mid", "low"}  # each band swapped in turn
     report = (out / "report.md").read_text()
     assert "k_sweep.png" in report and "unexplained" in report
     # a rerun reuses every variant: nothing trains again
@@ -48,5 +48,4 @@ def test_k_sweep_and_three_bands(multi8, tmp_path, monkeypatch, capsys):
                  "--no-reference", "--out", str(out2), "--quiet"]) == 0
     row = json.loads((out2 / "results.json").read_text())["rows"][0]
     assert row["code_sizes"] == {"high": 48, "low": 48} and row["name"] == "k30_lc6"
-    both = doc_table([out, out2], "quality")
-    assert "| 30 | high, low | 48 + 48 | pca |" in both and "| 30 | high, low | 32 + 32 | pca |" in both
+    assert res["rows"][1]["code_sizes"] == {"high": 32, "low": 32}  # the same band set, the usual code size

@@ -1,12 +1,13 @@
 """The studio's pose heat maps as one finger bends (docs/data_anny.md, "In the studio"; docs tooling).
 
-    python tools/docs/anny_crease_view.py      # reads runs/hand3000_pose_mlp, writes docs/anny/studio_crease_view.png
-                                            # and docs/evaluation/crease_view.json
+    python -m tools.docs.anny_crease_view --pose-map runs/hand3000_pose128_fixed_world \
+        --out docs/anny/studio_crease_view.png --json docs/evaluation/crease_view.json
+    python -m tools.docs.anny_crease_view --pose-map PM --no-figure --json docs/evaluation/crease_view/NAME.json
 
 For curls 0, 0.33, 0.66, 1 of the index finger (the other joints at rest, the middle phenotype,
 crease gain 1): three meshes through the studio's three heat maps,
 
-* the MLP pose map's synthesis S (what the studio shows),
+* the pose map's synthesis S (what the studio shows),
 * the band model's reconstruction C of the generator's true mesh (the ceiling: the best code),
 * the true mesh T itself (the positive control: its view must be the creases),
 
@@ -18,6 +19,7 @@ generator's true crease height change h(pose) - h(rest) (mm): its mean on the cr
 of the heat's signed normal component with the true change. A view "shows the creases" where r is
 high and the crease mean stands above the rest.
 """
+import argparse
 import json
 
 import numpy as np
@@ -29,7 +31,13 @@ from spectralmesh.data.creases import part_detail
 from spectralmesh.geometry.normals import vertex_normals
 from spectralmesh.render import ColorScale, Framing, figure_grid, render_mesh
 
-pm = PoseMap.load("runs/hand3000_pose_mlp")
+ap = argparse.ArgumentParser(description="the studio's pose heat maps as one finger bends")
+ap.add_argument("--pose-map", default="runs/hand3000_pose128_fixed_world")
+ap.add_argument("--out", default="docs/anny/studio_crease_view.png")
+ap.add_argument("--json", default="docs/evaluation/crease_view.json")
+ap.add_argument("--no-figure", action="store_true", help="write the JSON only")
+args = ap.parse_args()
+pm = PoseMap.load(args.pose_map)
 model = pm.load_model()
 spec = pm.spec
 mm = 1e3 / model.pipeline.scale
@@ -77,12 +85,18 @@ for name, X in meshes.items():
                for v, D in views.items()}
         out.setdefault(name, {})[f"{t:g}"] = row
         heat_tiles.setdefault(name, []).append((X[i], {v: np.linalg.norm(D, axis=1) * mm for v, D in views.items()}))
+out["pose_map"] = {"kind": pm.kind, "features": pm.feature_set, "frame": model.frame.motion,
+                   "code": model.code_sizes(), "train_meshes": pm.meta["splits"]["train"]}
 out["true_crease_change_mm"] = {f"{t:g}": float(np.abs(h[i] - h[0]).max()) for i, t in enumerate(curls)}
 
+if args.no_figure:
+    with open(args.json, "w") as fh:
+        json.dump(out, fh, indent=1)
+    raise SystemExit(0)
 size = (260, 260)
 every = {v: np.concatenate([m[1][v] for k in ("synthesis", "truth") for m in heat_tiles[k]]) for v in ("plain", "fine")}
 ps = ColorScale.from_values(every["plain"], label="change from the rest pose (mm)")
-fs = ColorScale.from_values(every["fine"], label="fine band beyond skinning (mm)", vmax=0.6)
+fs = ColorScale.from_values(every["fine"], label="fine band beyond skinning (mm)", vmax=0.35)
 tiles = []
 for i, t in enumerate(curls):
     S, hs = heat_tiles["synthesis"][i]
@@ -93,10 +107,12 @@ for i, t in enumerate(curls):
                   render_mesh(S, model.faces, framing=fr, size=size, colors=fs.colors(hs["fine"])),
                   render_mesh(Tm, model.faces, framing=fr, size=size, colors=fs.colors(ht["fine"]))])
 figure_grid(tiles, row_labels=[f"curl {t:g}" for t in curls],
-            col_labels=["synthesis (mlp)", "heat: against the rest pose", "heat: fine band beyond skinning",
+            col_labels=[f"synthesis ({pm.kind})", "heat: against the rest pose", "heat: fine band beyond skinning",
                         "same view of the true mesh"],
-            colorbars=[ps, fs], path="docs/anny/studio_crease_view.png",
-            title="the studio's heat maps as the index finger bends (mlp pose map, 2,550 hands)")
-with open("docs/evaluation/crease_view.json", "w") as fh:
+            colorbars=[ps, fs], path=args.out,
+            title=f"the studio's heat maps as the index finger bends ({pm.kind} pose map on {pm.feature_set} features, "
+                  f"{model.frame.motion} frame, {' + '.join(str(v) for v in model.code_sizes().values())} code, "
+                  f"{pm.meta['splits']['train']:,} hands)")
+with open(args.json, "w") as fh:
     json.dump(out, fh, indent=1)
 print(json.dumps(out, indent=1))

@@ -24,7 +24,7 @@ SOURCE is a folder relative to the repository root (``docs/evaluation/ict150``),
 ``ablation-bands``
     its per-band L1 table (:func:`research.ablation_results.band_table`), ``names=...``.
 ``bands``
-    the band study of ``evaluate --ks/--bands`` (:func:`spectralmesh.workflows.band_study.doc_table`)
+    the band study of ``evaluate --ks/--bands`` (:func:`bands_table`)
     from ``SOURCE/results.json`` (``SOURCE`` may be ``a,b``: the rows of both): ``part=quality`` (L1 / DAME* / tau per band set) or ``part=swaps``
     (the band-swap shares against the generator's factors); ``presets=a,b`` keeps those rows.
 ``learning-curve``
@@ -41,6 +41,9 @@ SOURCE is a folder relative to the repository root (``docs/evaluation/ict150``),
     the k criteria measured by :func:`research.choose_k.measure`, from every
     ``SOURCE/results*.json`` (:func:`~research.choose_k.doc_table`), ``part=criteria``
     (the k each chose) or ``part=sweep`` (the validated sweeps' scores per k).
+``demo-timings``
+    the README's measured ``make demo`` (:func:`demo_timings_table`; SOURCE: a JSON file of its
+    set-up, wall time and the demo's ``timings.json``).
 
 ``anny-dofs``
     the degrees of freedom of an articulated part (SOURCE: ``hand``, ``body`` or ``head``) as
@@ -53,6 +56,10 @@ SOURCE is a folder relative to the repository root (``docs/evaluation/ict150``),
 ``bend-curve``
     networks against closed forms on posed hands by code size (:func:`research.bend_curve.table`):
     every ``SOURCE/n<N>_<config>.json``.
+``crease-views``
+    one row per ``SOURCE/*.json`` of ``tools/docs/anny_crease_view.py --no-figure``: the studio's
+    fine-band crease view of each pose map's synthesis as the index finger curls.
+
 ``pose-maps``
     the scores of ``spectralmesh pose fit`` for every ``SOURCE/*.json`` (a copy of a pose map's
     ``pose_map.json``): synthesis, ceiling and floor on the test split, the code the pose explains.
@@ -361,8 +368,6 @@ table_kind("ablation-bands", ("names",))(lambda root, source, opts: _ablation_ki
 
 @table_kind("bands", ("part", "presets"))
 def _bands_kind(root, source, opts):
-    from spectralmesh.workflows.band_study import doc_table as bands_table
-
     presets = None if "presets" not in opts else str(opts["presets"]).split(",")
     parts = source.split(",")
     return (bands_table([root / p for p in parts], str(opts.get("part", "quality")), presets),
@@ -401,9 +406,7 @@ def _hybrid_kind(root, source, opts):
 
 @table_kind("demo-timings")
 def _demo_timings_kind(root, source, opts):
-    from spectralmesh.workflows.demo import timings_table
-
-    return timings_table(root / source), [f"`{source}`"]
+    return demo_timings_table(root / source), [f"`{source}`"]
 
 
 @table_kind("anny-dofs")
@@ -424,6 +427,11 @@ def _anny_energy_kind(root, source, opts):
 @table_kind("crease-view")
 def _crease_view_kind(root, source, opts):
     return crease_view_table(json.loads((root / source).read_text())), [f"`{source}`"]
+
+
+@table_kind("crease-views")
+def _crease_views_kind(root, source, opts):
+    return crease_views_table(root / source), [f"`{source.rstrip('/')}/*.json`"]
 
 
 @table_kind("pose-maps")
@@ -448,6 +456,75 @@ def _choose_k_kind(root, source, opts):
 def _md(header: list[str], rows: list[list]) -> str:
     return "\n".join(["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
                      + ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]) + "\n"
+
+
+def bands_table(folder: Path | list[Path], part: str = "quality", presets: list[str] | None = None) -> str:
+    """The band study's tables (``evaluate --ks/--bands``, :mod:`spectralmesh.workflows.band_study`) from
+    committed ``results.json`` files (one folder, or several whose rows are put together):
+    ``part=quality`` (one row per band set and preset: code size, test L1 / DAME* / |Δθ|, tau, the
+    oracle's detail share, training seconds) or ``part=swaps`` (the band-swap shares per band, model
+    and oracle)."""
+    from spectralmesh.io.files import read_json
+    from spectralmesh.metrics.scoring import METRICS, heading
+    from spectralmesh.workflows.band_study import _f, _swap_cells, _swap_header
+
+    folders = [Path(folder)] if isinstance(folder, (str, Path)) else [Path(f) for f in folder]
+    rows, presets_seen, multi = [], [], True
+    for f in folders:
+        path = f / "results.json"
+        if not path.is_file():
+            raise SpectralMeshError(f"{path}: no band-study results")
+        summary = read_json(path, "band-study results")
+        multi = multi and summary["multi_frequency"]
+        presets_seen += [p for p in summary["presets"] if p not in presets_seen]
+        rows += [r for r in summary["rows"] if presets is None or r["preset"] in presets]
+    rows.sort(key=lambda r: (presets_seen.index(r["preset"]), len(r["band_set"]), r["band_set"],
+                             sum(r["code_sizes"].values())))
+    if part == "quality":
+        out = ["| band set | bands | code size | preset | "
+               + "".join(f"test {heading(m, markdown=True)} | " for m in METRICS) +
+               "τ (high → detail) | oracle: detail share of the high band | train s |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in rows:
+            t, sw = r["test"], r.get("swap") or {}
+            oracle = (sw.get("oracle_share") or {}).get("high", {}).get("detail")
+            code = " + ".join(str(r["code_sizes"][b]) for b in r["bands"])
+            out.append(f"| {','.join(map(str, r['band_set']))} | {', '.join(r['bands'])} | {code} | {r['preset']} | "
+                       f"{t['l1_x1e3']:.3f} | {t['dame_x1e2']:.3f} | {t['dihedral_x1e2']:.3f} | "
+                       f"{_f(r.get('tau_detail'))} | {_f(oracle)} | {r['train_seconds']:.0f} |")
+        return "\n".join(out) + "\n"
+    if part == "swaps":
+        if not multi:
+            raise SpectralMeshError(f"{folders[0]}: no band swaps (not an ict-multi data set)")
+        out = _swap_header(rows[0]["swap"]["groups"], "band set | code size | preset | band swapped", 4)
+        for r in rows:
+            m = r["swap"]
+            code = " + ".join(str(r["code_sizes"][b]) for b in r["bands"])
+            for b in m["bands"]:
+                out.append(f"| {','.join(map(str, r['band_set']))} | {code} | {r['preset']} | {b} | " + _swap_cells(m, b))
+        return "\n".join(out) + "\n"
+    raise SpectralMeshError(f"bands: part={part!r} is not quality or swaps")
+
+
+def demo_timings_table(path: str | Path) -> str:
+    """The markdown table of a measured ``make demo`` (README): ``path`` is a JSON file with
+    ``wall_s`` (the whole command, set-up included), ``setup_s`` (creating .venv and installing)
+    and ``steps`` (the demo's own ``timings.json``, :func:`spectralmesh.workflows.demo.run_demo`:
+    seconds per step, ``first result`` and ``total`` since the demo started)."""
+    from spectralmesh.io.files import read_json
+
+    doc = read_json(path)
+    try:
+        wall, setup, steps = float(doc["wall_s"]), float(doc["setup_s"]), dict(doc["steps"])
+        first = setup + float(steps["first result"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise SpectralMeshError(f"{path}: not a demo timings file ({e})") from None
+    rows = [("set-up (.venv, install)", setup)]
+    rows += [(k, float(v)) for k, v in steps.items() if k not in ("total", "first result")]
+    rows += [("**first result** (closed-form model, its report and the studio command), since the start", first),
+             ("**whole `make demo`**", wall)]
+    lines = ["| step | seconds | minutes |", "|---|---|---|"]
+    lines += [f"| {k} | {v:.1f} | {v / 60:.1f} |" for k, v in rows]
+    return "\n".join(lines) + "\n"
 
 
 def anny_dof_table(part: str) -> str:
@@ -492,6 +569,30 @@ def crease_view_table(d: dict) -> str:
                 "fine band: on the creases (mm)", "elsewhere, p95 (mm)", "r"], rows)
 
 
+def crease_views_table(folder: Path) -> str:
+    """One row per ``tools/docs/anny_crease_view.py --no-figure`` JSON in ``folder`` (each with its
+    ``pose_map`` record): the fine-band view of the synthesis at each curl (mean heat on the
+    creases / 95th percentile elsewhere, mm; r) and the ceiling's r at the full curl."""
+    files = sorted(Path(folder).glob("*.json"))
+    if not files:
+        raise SpectralMeshError(f"{folder}: no crease-view results (*.json)")
+    rows = []
+    for p in files:
+        d = json.loads(p.read_text())
+        pm = d["pose_map"]
+        code = f"{pm['code']['low']} + {pm['code']['high']}"
+        cells = []
+        for t in ("0.33", "0.66", "1"):
+            f = d["synthesis"][t]["fine"]
+            cells.append(f"{f['crease_mm']:.2f} / {f['elsewhere_p95_mm']:.2f}, r {f['r']:.2f}")
+        rows.append([pm["frame"], code, f"{pm['kind']}, {pm['features']}", pm["train_meshes"], *cells,
+                     f"{d['ceiling']['1']['fine']['r']:.2f}"])
+    rows.sort(key=lambda r: (r[0] == "fixed", r[1], r[2]))
+    return _md(["frame", "code (low + high)", "pose map, features", "train meshes",
+                "synthesis, fine view at curl 0.33: crease / elsewhere p95 (mm), r", "at curl 0.66", "at curl 1",
+                "ceiling's r at curl 1"], rows)
+
+
 def anny_energy_table(path: Path) -> str:
     doc = json.loads(Path(path).read_text())
     recs = doc["records"] if isinstance(doc, dict) else doc
@@ -505,17 +606,21 @@ def anny_energy_table(path: Path) -> str:
 
 def pose_map_table(folder: Path) -> str:
     rows = []
-    files = sorted(Path(folder).glob("*.json"), key=lambda p: (json.loads(p.read_text())["splits"]["train"], p.name))
+    files = sorted(Path(folder).glob("*.json"), key=lambda p: (json.loads(p.read_text())["splits"]["train"],
+                                                               json.loads(p.read_text()).get("frame", "rigid") == "fixed", p.name))
     if not files:
         raise SpectralMeshError(f"{folder}: no pose-map results (*.json)")
     for p in files:
         d = json.loads(p.read_text())
         s = d["scores"]
         cell = lambda r: [f"{s[r]['l1_x1e3']:.2f}", f"{s[r]['dame_x1e2']:.3f}", f"{s[r]['crease_share_high']:.3f}"]  # noqa: E731
-        rows.append([d["part"], d["splits"]["train"], d["kind"] + ("" if d["kind"] == "ridge" else f", seed {d['seed']}"),
+        code = " + ".join(str(d["code_sizes"][b]) for b in sorted(d["code_sizes"], key=lambda b: b != "low"))
+        rows.append([d["part"], d["splits"]["train"], d.get("frame", "rigid"), code,
+                     d["kind"] + ("" if d["kind"] == "ridge" else f", seed {d['seed']}") + f", {d.get('feature_set', 'local')}",
                      *cell("synthesis"), *cell("ceiling"), *cell("floor"),
                      f"{s['code_r2']['low']:.3f}", f"{s['code_r2']['high']:.3f}", f"{d['fit_seconds']:.1f}"])
-    return _md(["part", "train meshes", "pose map", "synthesis L1 x1e-3", "synthesis DAME* x1e-2",
+    return _md(["part", "train meshes", "frame", "code (low + high)", "pose map, features", "synthesis L1 x1e-3",
+                "synthesis DAME* x1e-2",
                 "synthesis crease share (high band)", "ceiling L1", "ceiling DAME*", "ceiling crease share",
                 "floor L1", "floor DAME*", "floor crease share", "low code R²", "high code R²", "fit s"], rows)
 

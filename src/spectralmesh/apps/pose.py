@@ -5,9 +5,23 @@ of the skeleton" and to "synthesise mean, low- and high-frequency parts of new p
 :class:`PoseMap` is fitted on the training split of a model trained on a ``data anny`` set
 (:mod:`spectralmesh.data.articulated`, whose manifest holds every mesh's pose and phenotype):
 
-    x = [vec(R_j - I) for every posed bone j, phi]          (SMPL's pose-blend-shape feature,
-                                                              Loper et al. 2015; phi the phenotype)
     z_band = f_band((x - mu_x) / sigma_x)                   (P1)
+
+with one of two feature sets x (:data:`FEATURE_SETS`):
+
+* ``local``: x = [vec(R_j - I) for every posed bone j, phi], the bones' own rotations (SMPL's
+  pose-blend-shape feature, Loper et al. 2015; phi the phenotype);
+* ``world``: x = [g, phi, g (x) (phi - phi_mid)], g = the posed bones' world
+  transforms (3 x 4, from the rig's forward kinematics) minus the rest pose's
+  (:meth:`spectralmesh.data.anny_rig.Rig.bone_motion`), and their products with the phenotype
+  about the middle of its drawn range. A skinned vertex is linear in its bones' world
+  transforms for one rest mesh (x = sum_j w_j T_j [rest x; 1]) and bilinear with the phenotype
+  through the rest mesh, where it is a product of the rotations along its chain in the local
+  angles; so on a model whose frame keeps the rig's (``prepare --align fixed``) an affine map
+  of ``world`` holds the skinned shape. It needs the rig (the ``anny`` extra) to compute.
+
+``auto`` (the default) takes ``world`` on a fixed frame and ``local`` on a rigid one
+(:func:`auto_features`).
 
 the codes ``z`` being the model's own codes of the training meshes (``MeshModel.encode``), so a
 synthesis decodes through the same band decoders as a reconstruction:
@@ -15,9 +29,16 @@ synthesis decodes through the same band decoders as a reconstruction:
 * ``ridge``: ``f`` affine, fitted by ridge regression on the centred, standardised features,
   ``W = (X^T X + alpha I)^-1 X^T (Z - mean Z)``, with ``alpha`` the value of :data:`ALPHAS`
   with the lowest validation error of the standardised codes;
-* ``mlp``: a small network (two hidden layers of :data:`HIDDEN` units, SiLU), trained with Adam
-  on the standardised codes for :data:`MLP_STEPS` steps of batch :data:`MLP_BATCH` whatever the
-  set's size; the state with the lowest validation error (checked about 120 times) is kept.
+* ``mlp``: the ridge map plus a small network (two hidden layers of :data:`HIDDEN` units, SiLU)
+  whose last layer starts at zero, so that it starts from its closed form; trained with Adam
+  for :data:`MLP_STEPS` steps of batch :data:`MLP_BATCH` whatever the set's size; the state with
+  the lowest validation error (checked about 120 times, the start included) is kept, so it is
+  never worse than its ridge start on validation. Its targets (and that ridge's) are the codes
+  weighted as the decoder weighs them, y = (z - mean z) V S / g, from the decoder's Jacobian at
+  the mean code J = U S V^T (:func:`decoder_metric`), so that its squared error is the decoded
+  mesh's (exact for a linear decoder): the codes of ``train --preset pca`` are whitened, and an
+  error on a direction that moves the mesh by a thousandth counted as much as one on the largest
+  direction. The inverse is folded into the last layer, so the stored map predicts z.
 
 Files (``--out``): ``pose_map.json`` (format, kind, part table, the model it maps into, features,
 alpha or the network's shape, the fit's scores) and ``pose_map.safetensors`` (every array);
@@ -39,6 +60,14 @@ VERSION = 1
 JSON_NAME = "pose_map.json"
 TENSORS_NAME = "pose_map.safetensors"
 KINDS = ("ridge", "mlp")
+FEATURE_SETS = ("world", "local")
+
+
+def auto_features(model) -> str:
+    """The feature set for ``--features auto``: ``world`` on a model whose frame keeps the rig's
+    (``prepare --align fixed``), ``local`` on a rigidly aligned one: each pairing was the better at
+    255, 850 and 2,550 training hands (docs/data_anny.md, "The bands of new poses")."""
+    return "world" if model.frame.motion == "fixed" else "local"
 #: ridge penalties tried (on standardised features; chosen on the validation split)
 ALPHAS = tuple(10.0 ** e for e in range(-4, 5))
 #: the network's hidden widths, and its training schedule
@@ -60,11 +89,62 @@ def model_digest(model_path: str | Path) -> str:
     return h.hexdigest()[:20]
 
 
-def features(spec, angles_deg: np.ndarray, phenotype: np.ndarray) -> np.ndarray:
-    """(n, 9 B + P) features x of (P1)."""
+def features(spec, angles_deg: np.ndarray, phenotype: np.ndarray, feature_set: str = "local") -> np.ndarray:
+    """The features x of (P1): ``local`` (n, 9 B + P) or ``world`` (n, 12 B (1 + P) + P)."""
     from ..data.poses import pose_features
 
-    return np.concatenate([pose_features(spec, angles_deg), np.asarray(phenotype, dtype=np.float64)], axis=1)
+    phenotype = np.asarray(phenotype, dtype=np.float64)
+    if feature_set == "local":
+        return np.concatenate([pose_features(spec, angles_deg), phenotype], axis=1)
+    if feature_set != "world":
+        raise SpectralMeshError(f"--features {feature_set}: choose from {', '.join(FEATURE_SETS)}")
+    from ..data.anny_rig import rig
+
+    g = rig(spec.name).bone_motion(phenotype, angles_deg)
+    mid = np.array([(lo + hi) / 2 for _, lo, hi in spec.phenotypes])
+    cross = (g[:, :, None] * (phenotype - mid)[:, None, :]).reshape(len(g), -1)
+    return np.concatenate([g, phenotype, cross], axis=1)
+
+
+def _ridge(Xs: np.ndarray, Y: np.ndarray, Xv: np.ndarray, Yv: np.ndarray):
+    """(W, b, alpha, {alpha: validation MSE}) of the affine ridge map Xs -> Y, alpha of :data:`ALPHAS`
+    chosen on the validation pair (Xv, Yv)."""
+    xm = Xs.mean(axis=0)
+    ym = Y.mean(axis=0)
+    scores = {}
+    for a in ALPHAS:
+        W = ridge_solve(Xs - xm, Y - ym, a)
+        scores[a] = float(np.mean(((Xv - xm) @ W + ym - Yv) ** 2))
+    alpha = min(scores, key=scores.get)
+    W = ridge_solve(Xs - xm, Y - ym, alpha)
+    return W, ym - xm @ W, alpha, scores
+
+
+def n_features(part: str, feature_set: str) -> int:
+    """The length of :func:`features` for ``part``."""
+    from ..data.poses import part_spec
+
+    spec = part_spec(part)
+    b, p = len(spec.posed_bones), len(spec.phenotypes)
+    return 9 * b + p if feature_set == "local" else 12 * b * (1 + p) + p
+
+
+def decoder_metric(model, z_mean: np.ndarray) -> np.ndarray:
+    """T (c, c) with ||(z - z') T|| = ||decode(z) - decode(z')|| to first order about ``z_mean``:
+    T = V S from the SVD J = U S V^T of the decoder's Jacobian (3N, c) there, by central
+    differences of one unit per code element (exact for a linear decoder); S floored at 1e-6 of
+    its largest value so that T is invertible."""
+    sizes = model.code_sizes()
+    c = len(z_mean)
+    E = np.concatenate([z_mean + np.eye(c), z_mean - np.eye(c)])
+    codes, s = {}, 0
+    for b in model.bands:
+        codes[b] = E[:, s:s + sizes[b]]
+        s += sizes[b]
+    D = np.asarray(model.decode(codes), dtype=np.float64).reshape(2 * c, -1)
+    J = ((D[:c] - D[c:]) / 2.0).T
+    _, S, Vt = np.linalg.svd(J, full_matrices=False)
+    return Vt.T * np.maximum(S, S[0] * 1e-6)
 
 
 def ridge_solve(X: np.ndarray, Y: np.ndarray, alpha: float) -> np.ndarray:
@@ -86,22 +166,26 @@ class PoseMap:
     meta: dict[str, Any] = field(default_factory=dict)
 
     @property
+    def feature_set(self) -> str:
+        """The features x of (P1) this map reads (maps written before there was a choice: local)."""
+        return self.meta.get("feature_set", "local")
+
+    @property
     def spec(self):
         from ..data.poses import part_spec
 
         return part_spec(self.part)
 
     def _standardise(self, angles_deg, phenotype) -> np.ndarray:
-        x = features(self.spec, np.atleast_2d(angles_deg), np.atleast_2d(phenotype))
+        x = features(self.spec, np.atleast_2d(angles_deg), np.atleast_2d(phenotype), self.feature_set)
         return (x - self.arrays["x_mean"]) / self.arrays["x_std"]
 
     def predict(self, angles_deg: np.ndarray, phenotype: np.ndarray) -> dict[str, np.ndarray]:
         """Codes {band: (n, c)} of poses (n, D) (degrees) and phenotypes (n, P)."""
         X = self._standardise(angles_deg, phenotype)
-        if self.kind == "ridge":
-            Zs = X @ self.arrays["W"] + self.arrays["b"]
-        else:
-            Zs = _mlp_forward(self.arrays, X)
+        Zs = X @ self.arrays["W"] + self.arrays["b"] if "W" in self.arrays else 0.0
+        if self.kind == "mlp":
+            Zs = Zs + _mlp_forward(self.arrays, X)
         Z = Zs * self.arrays["z_std"] + self.arrays["z_mean"]
         out, s = {}, 0
         for b in self.bands:
@@ -136,6 +220,8 @@ class PoseMap:
         kind, part = doc.get("kind"), doc.get("part")
         if kind not in KINDS or part not in PARTS:
             raise SpectralMeshError(f"{jf}: kind {kind!r} / part {part!r} unknown")
+        if doc.get("feature_set", "local") not in FEATURE_SETS:
+            raise SpectralMeshError(f"{jf}: feature_set {doc.get('feature_set')!r}: choose from {', '.join(FEATURE_SETS)}")
         bands, sizes = doc.get("bands"), doc.get("code_sizes")
         if (not isinstance(bands, list) or not isinstance(sizes, dict) or set(bands) != set(sizes)
                 or not all(isinstance(v, int) and v > 0 for v in sizes.values())):
@@ -145,6 +231,9 @@ class PoseMap:
         check_finite(arrays, folder / TENSORS_NAME)
         arrays = {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items()}
         d, c = len(arrays["x_mean"]), sum(sizes.values())
+        if d != n_features(part, doc.get("feature_set", "local")):
+            raise SpectralMeshError(f"{folder / TENSORS_NAME}: {d} features, the {doc.get('feature_set', 'local')} "
+                                    f"features of a {part} are {n_features(part, doc.get('feature_set', 'local'))}")
         if len(arrays["z_mean"]) != c or (kind == "ridge" and arrays["W"].shape != (d, c)):
             raise SpectralMeshError(f"{folder / TENSORS_NAME}: array shapes disagree with {jf}")
         meta = {k: v for k, v in doc.items() if k not in ("format", "version", "kind", "part", "bands", "code_sizes")}
@@ -188,10 +277,15 @@ def _fit_mlp(X: np.ndarray, Y: np.ndarray, Xv: np.ndarray, Yv: np.ndarray, seed:
     sizes = (X.shape[1],) + HIDDEN + (Y.shape[1],)
     layers = [torch.nn.Linear(a, b, dtype=torch.float64) for a, b in zip(sizes[:-1], sizes[1:])]
     net = torch.nn.Sequential(*[m for lin in layers for m in (lin, torch.nn.SiLU())][:-1])
+    with torch.no_grad():  # the network starts at zero: epoch 0 is what it adds to (the ridge map)
+        layers[-1].weight.zero_()
+        layers[-1].bias.zero_()
     opt = torch.optim.Adam(net.parameters(), lr=MLP_LR, weight_decay=1e-5)
     Xt, Yt = torch.from_numpy(X), torch.from_numpy(Y)
     Xvt, Yvt = torch.from_numpy(Xv), torch.from_numpy(Yv)
-    best, best_state, best_epoch = np.inf, None, 0
+    best = float(torch.mean(Yvt ** 2))
+    best_state = [(lin.weight.detach().numpy().T.copy(), lin.bias.detach().numpy().copy()) for lin in layers]
+    best_epoch, start = 0, best
     n = len(X)
     for ep in range(1, epochs + 1):
         perm = torch.randperm(n, generator=g)
@@ -213,7 +307,7 @@ def _fit_mlp(X: np.ndarray, Y: np.ndarray, Xv: np.ndarray, Yv: np.ndarray, seed:
     for i, (w, b) in enumerate(best_state):
         arrays[f"mlp/w{i}"], arrays[f"mlp/b{i}"] = w, b
     return arrays, {"hidden": list(HIDDEN), "steps": steps, "epochs": epochs, "best_epoch": best_epoch,
-                    "val_code_mse": best, "lr": MLP_LR, "batch": MLP_BATCH}
+                    "val_code_mse": best, "val_code_mse_start": start, "lr": MLP_LR, "batch": MLP_BATCH}
 
 
 @dataclass
@@ -256,41 +350,51 @@ def pose_data(model, dataset: str | Path, splits=("train", "val", "test")) -> Po
 
 
 def fit_pose_map(model, data: PoseData, kind: str = "ridge", seed: int = 0, log=None,
-                 mlp_steps: int = MLP_STEPS) -> PoseMap:
+                 mlp_steps: int = MLP_STEPS, feature_set: str = "auto") -> PoseMap:
     """Fit (P1) on ``data``'s train split, choosing alpha (ridge) or the epoch (mlp) on val."""
     if kind not in KINDS:
         raise SpectralMeshError(f"--kind {kind}: choose from {', '.join(KINDS)}")
+    if feature_set == "auto":
+        feature_set = auto_features(model)
+    if feature_set not in FEATURE_SETS:
+        raise SpectralMeshError(f"--features {feature_set}: choose from auto, {', '.join(FEATURE_SETS)}")
     tr, va = data.factors["train"], data.factors["val"]
     spec = tr.spec
-    X = features(spec, tr.pose_deg, tr.phenotype)
+    X = features(spec, tr.pose_deg, tr.phenotype, feature_set)
     x_mean, x_std = X.mean(axis=0), X.std(axis=0)
     x_std = np.where(x_std > 1e-12, x_std, 1.0)
     Z = data.codes["train"]
     z_mean, z_std = Z.mean(axis=0), Z.std(axis=0)
     z_std = np.where(z_std > 1e-12, z_std, 1.0)
     Xs, Zs = (X - x_mean) / x_std, (Z - z_mean) / z_std
-    Xv = (features(spec, va.pose_deg, va.phenotype) - x_mean) / x_std
+    Xv = (features(spec, va.pose_deg, va.phenotype, feature_set) - x_mean) / x_std
     Zv = (data.codes["val"] - z_mean) / z_std
     arrays: dict[str, np.ndarray] = {"x_mean": x_mean, "x_std": x_std, "z_mean": z_mean, "z_std": z_std}
-    meta: dict[str, Any] = {"features": "vec(R_bone - I) of the posed bones (table order) then the phenotype",
+    described = {"local": "vec(R_bone - I) of the posed bones (table order) then the phenotype",
+                 "world": "the posed bones' LBS transforms minus the rest pose's (3x4, table order), the phenotype, "
+                          "then their products with the phenotype about its range's middle"}
+    meta: dict[str, Any] = {"feature_set": feature_set, "features": described[feature_set],
                             "n_features": int(X.shape[1]), "seed": seed,
                             "splits": {s: len(v) for s, v in data.names.items()}}
     if kind == "ridge":
-        xm = Xs.mean(axis=0)
-        scores = {}
-        for a in ALPHAS:
-            W = ridge_solve(Xs - xm, Zs, a)
-            scores[a] = float(np.mean(((Xv - xm) @ W - Zv) ** 2))
-        alpha = min(scores, key=scores.get)
-        W = ridge_solve(Xs - xm, Zs, alpha)
-        arrays["W"], arrays["b"] = W, -xm @ W
+        W, b, alpha, scores = _ridge(Xs, Zs, Xv, Zv)
+        arrays["W"], arrays["b"] = W, b
         meta.update(alpha=alpha, val_code_mse={f"{a:g}": v for a, v in scores.items()})
         if log:
             log(f"ridge: alpha {alpha:g} (validation code MSE {scores[alpha]:.4f})")
     else:
-        mlp, info = _fit_mlp(Xs, Zs, Xv, Zv, seed, steps=mlp_steps, log=log)
-        arrays.update(mlp)
-        meta["mlp"] = info
+        T = decoder_metric(model, z_mean)
+        T = T / float(((Z - z_mean) @ T).std())
+        Y, Yv = (Z - z_mean) @ T, (data.codes["val"] - z_mean) @ T
+        W, b, alpha, _ = _ridge(Xs, Y, Xv, Yv)
+        mlp, info = _fit_mlp(Xs, Y - (Xs @ W + b), Xv, Yv - (Xv @ W + b), seed, steps=mlp_steps, log=log)
+        last = len(HIDDEN)
+        Ti = np.linalg.inv(T)
+        mlp[f"mlp/w{last}"], mlp[f"mlp/b{last}"] = mlp[f"mlp/w{last}"] @ Ti, mlp[f"mlp/b{last}"] @ Ti
+        arrays.update(mlp, W=W @ Ti, b=b @ Ti, z_std=np.ones_like(z_mean))
+        meta["mlp"] = {**info, "ridge_alpha": alpha,
+                       "targets": "decoder-weighted codes (decoder_metric); the network adds to the ridge map "
+                                  "fitted on them, from zero; folded into the stored arrays"}
     sizes = model.code_sizes()
     return PoseMap(kind, spec.name, list(model.bands), {b: sizes[b] for b in model.bands}, arrays,
                    {**meta, "model": str(Path(model.path).resolve()), "model_digest": model_digest(model.path)})

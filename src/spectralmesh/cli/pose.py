@@ -12,7 +12,8 @@ from .options import add_overwrite, nonneg_int
 def _fit(args) -> int:
     from ..workflows.pose import fit
 
-    fit(args.model, args.out, data=args.data, kind=args.kind, seed=args.seed, overwrite=args.overwrite)
+    fit(args.model, args.out, data=args.data, kind=args.kind, seed=args.seed, overwrite=args.overwrite,
+        feature_set=args.features)
     return 0
 
 
@@ -33,6 +34,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--data", default=None, help="the data anny folder (default: the one the model was prepared from)")
     f.add_argument("--kind", default="ridge", choices=["ridge", "mlp"],
                    help="ridge: closed-form ridge regression (default); mlp: a small network")
+    f.add_argument("--features", default="auto", choices=["auto", "world", "local"],
+                   help="world: the bones' world transforms from the rig's forward kinematics, and their "
+                        "products with the phenotype (what skinning is linear in); local: each bone's own "
+                        "rotation, vec(R - I) (SMPL's pose feature); auto (default): world for a model "
+                        "prepared with --align fixed, local for a rigidly aligned one")
     f.add_argument("--seed", type=nonneg_int, default=0, help="seed of the mlp's initialisation and batches")
     f.add_argument("--out", required=True, help="output folder for pose_map.json and pose_map.safetensors")
     add_overwrite(f)

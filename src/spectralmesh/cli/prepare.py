@@ -98,13 +98,15 @@ def _prepare(args) -> int:
     out = prepare(args.dataset, args.out, k=args.k, bands=bands, seed=args.seed, solver=args.solver,
                   force=args.force, progress=not args.quiet, overwrite=args.overwrite, use_cache=not args.no_cache,
                   k_criterion=args.k_criterion, k_options={"energy": args.k_energy, "k_max": args.k_max, "sweep": args.k_sweep,
-                                                      "preset": args.k_preset, "steps": args.k_steps})
+                                                      "preset": args.k_preset, "steps": args.k_steps},
+                  align=args.align)
     meta = read_prepared_meta(out)
     sizes = ", ".join(f"{s} {len(v)}" for s, v in meta["splits"].items())
     for w in meta.get("warnings", []):
         print(f"warning: {w}")
+    fixed = ", fixed: no per-mesh rotation" if meta.get("frame", {}).get("motion") == "fixed" else ""
     print(f"prepared {meta['n_meshes']} meshes ({meta['n_vertices']} vertices; {sizes}; frame fitted on "
-          f"{meta.get('frame', {}).get('fitted_on', '?')}) in {time.perf_counter() - t0:.1f} s -> {out}")
+          f"{meta.get('frame', {}).get('fitted_on', '?')}{fixed}) in {time.perf_counter() - t0:.1f} s -> {out}")
     if isinstance(meta.get("k_choice"), dict) and isinstance(meta["k_choice"].get("line"), str):
         print(meta["k_choice"]["line"])  # which criterion chose k, and why (prepared.json: k_choice)
     return 0
@@ -147,6 +149,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--single", default=None, metavar="REP",
                    help="no band split: one band with this representation (baselines)")
     p.add_argument("--solver", default="auto", help="eigen solver (default auto)")
+    p.add_argument("--align", choices=("rigid", "fixed"), default="rigid",
+                   help="rigid (default, section 4.1): each mesh's centroid and rotation taken out before the "
+                        "cube scale; fixed: the meshes' own shared frame kept (one centre, no rotation), for "
+                        "posed meshes of a rig with its root fixed (data anny)")
     p.add_argument("--force", action="store_true", help="recompute even if DIR is up to date")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--no-cache", action="store_true",

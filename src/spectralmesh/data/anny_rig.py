@@ -136,6 +136,20 @@ class Rig:
                                                    pose_parameterization="local-bone")
         return bt.numpy().copy()
 
+    def bone_motion(self, phenotypes: np.ndarray, angles_deg: np.ndarray) -> np.ndarray:
+        """(n, 12 B) the posed bones' LBS transforms (:meth:`bone_transforms`, rows 0-2) minus
+        those of the rest pose of the same phenotype: the world motion of each bone, in which the
+        skinned vertices of one rest mesh are linear."""
+        P = np.asarray(phenotypes, dtype=np.float64)
+        A = np.asarray(angles_deg, dtype=np.float64)
+        key = P.tobytes()
+        if getattr(self, "_rest_poses", (None,))[0] != key:  # the studio asks again and again for one phenotype
+            self._rest_poses = (key, self.rest(P)[1])
+        rest_poses = self._rest_poses[1]
+        bt = self.bone_transforms(np.concatenate([rest_poses, rest_poses]), np.concatenate([A, np.zeros_like(A)]))
+        bt = bt[:, self.posed_index, :3, :4]
+        return (bt[:len(A)] - bt[len(A):]).reshape(len(A), -1)
+
     def vertex_transforms(self, rest_poses: np.ndarray, angles_deg: np.ndarray) -> np.ndarray:
         """(n, N, 4, 4) each vertex's blended LBS transform sum_j w_vj T_j."""
         return np.einsum("vb,nbij->nvij", self.weights, self.bone_transforms(rest_poses, angles_deg))

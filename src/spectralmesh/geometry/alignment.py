@@ -22,6 +22,14 @@ One implementation for ``prepare``, ``evaluate`` and every inference command:
   in millimetres works with a model trained in centimetres.
 * :meth:`Frame.unalign` maps model-frame results back to each input's units and pose:
   x = (a / scale_b) R_b + c_b.
+
+A frame fitted with ``motion="fixed"`` (``prepare --align fixed``) keeps the data set's own frame
+instead: one centre ``c0`` (the mean of the training meshes' centroids) and no rotation for every
+mesh, a = s (x - c0), so the same scale puts the training set into the cube. That is for sets
+whose meshes already share a frame that means something, such as posed meshes of a rig with its
+root fixed (``data anny``): there a per-mesh rotation would turn the whole hand as a finger bends,
+and what the skinning makes linear in the bones' transforms (docs/data_anny.md) would no longer be.
+``similarity`` and ``auto`` then fit the scale alone (no rotation) about ``c0``.
 """
 from __future__ import annotations
 
@@ -36,6 +44,9 @@ from ..errors import SpectralMeshError
 #: registered set is a few per cent (ICT identities: 0.96-1.04), a unit mix-up is 2.54x-1000x.
 SIZE_MARGIN = 1.25
 MODES = ("rigid", "similarity", "auto")
+#: how a mesh's own motion is taken out before the cube scale: "rigid" (its centroid and a Kabsch
+#: rotation, section 4.1) or "fixed" (one centre for every mesh, no rotation; the module docstring)
+MOTIONS = ("rigid", "fixed")
 
 
 def kabsch(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -60,8 +71,10 @@ def kabsch(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     return R[0] if single else R
 
 
-def _centred_unit(verts: np.ndarray, what: str = "mesh") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(centroids (B,3), centred meshes divided by their extent (B,N,3), extents m (B,))."""
+def _centred_unit(verts: np.ndarray, what: str = "mesh", centre: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(centroids (B,3), centred meshes divided by their extent (B,N,3), extents m (B,)); with
+    ``centre`` (3,) every mesh is centred on it instead of its own centroid."""
     verts = np.asarray(verts, dtype=np.float64)
     if verts.ndim != 3 or verts.shape[2] != 3 or len(verts) == 0:
         raise SpectralMeshError(f"alignment needs vertices (B,N,3), got {verts.shape}")
@@ -70,6 +83,8 @@ def _centred_unit(verts: np.ndarray, what: str = "mesh") -> tuple[np.ndarray, np
     big = np.abs(verts).max(axis=(1, 2))
     big = np.where(big > 0, big, 1.0)
     c = (verts / big[:, None, None]).mean(axis=1) * big[:, None]
+    if centre is not None:
+        c = np.broadcast_to(np.asarray(centre, dtype=np.float64), c.shape).copy()
     Y = verts - c[:, None]
     m = np.abs(Y).max(axis=(1, 2))
     if (m == 0).any():
@@ -120,6 +135,17 @@ class Frame:
     size_range: tuple[float, float] = (1.0, 1.0)
     iterations: int = 0
     fitted_on: str = "train"
+    motion: str = "rigid"
+    centre: np.ndarray | None = None  # (3,) input-space centre c0 of a "fixed" frame
+
+    def __post_init__(self):
+        if self.motion not in MOTIONS:
+            raise SpectralMeshError(f"frame motion {self.motion!r}: choose from {', '.join(MOTIONS)}")
+        if self.motion == "fixed":
+            c = None if self.centre is None else np.asarray(self.centre, dtype=np.float64)
+            if c is None or c.shape != (3,) or not np.isfinite(c).all():
+                raise SpectralMeshError("a fixed frame needs a finite centre (3 numbers)")
+            self.centre = c
 
     def align(self, verts: np.ndarray, mode: str = "rigid", what: str = "mesh") -> tuple[np.ndarray, Pose]:
         """Input-space meshes (B,N,3) -> model frame; see the module docstring for the modes."""
@@ -130,8 +156,8 @@ class Frame:
             verts = verts[None]
         if verts.shape[1:] != self.mean.shape:
             raise SpectralMeshError(f"{what}: {verts.shape[1]} vertices, the frame has {len(self.mean)}")
-        c, Z, m = _centred_unit(verts, what)
-        R = kabsch(Z, self.mean)
+        c, Z, m = _centred_unit(verts, what, None if self.motion == "rigid" else self.centre)
+        R = kabsch(Z, self.mean) if self.motion == "rigid" else np.broadcast_to(np.eye(3), (len(Z), 3, 3)).copy()
         Z = np.einsum("bnj,bij->bni", Z, R)
         g = np.einsum("bnc,nc->b", Z, self.mean) / np.einsum("bnc,bnc->b", Z, Z)
         if (g <= 0).any():
@@ -167,14 +193,20 @@ class Frame:
                 for n, r, s in zip(names, pose.relative_size, pose.similarity) if s]
 
     def to_dict(self) -> dict:
-        return {"scale": self.scale, "size_range": list(self.size_range), "iterations": self.iterations,
-                "fitted_on": self.fitted_on}
+        d = {"scale": self.scale, "size_range": list(self.size_range), "iterations": self.iterations,
+             "fitted_on": self.fitted_on}
+        if self.motion != "rigid":  # a rigid frame's record stays as it always was
+            d.update(motion=self.motion, centre=[float(x) for x in self.centre])
+        return d
 
 
 def fit_frame(train_verts: np.ndarray, reference: np.ndarray | None = None, tol: float = 1e-12,
               max_iter: int = 100, fitted_on: str = "train", index: np.ndarray | None = None,
-              chunk: int = 256) -> Frame:
+              chunk: int = 256, motion: str = "rigid") -> Frame:
     """Generalised Procrustes + cube scale on the training meshes (B,N,3), section 4.1.
+
+    ``motion="fixed"``: no Procrustes; every mesh centred on the mean of the training centroids,
+    not rotated (the module docstring); the mean and the cube scale as for a rigid frame.
 
     ``index`` picks the training meshes out of ``train_verts`` (which may be a memory map of a
     whole data set); they are read ``chunk`` at a time, so memory stays bounded whatever the set's
@@ -192,6 +224,12 @@ def fit_frame(train_verts: np.ndarray, reference: np.ndarray | None = None, tol:
         ms.append(m)
     c_all, m_all = np.concatenate(cs), np.concatenate(ms)
     unit = m_all.max()  # common units, largest extent 1 (overflow-safe)
+    if motion not in MOTIONS:
+        raise SpectralMeshError(f"frame motion {motion!r}: choose from {', '.join(MOTIONS)}")
+    centre = None
+    if motion == "fixed":
+        centre = (c_all / unit).mean(axis=0) * unit
+        c_all = np.broadcast_to(centre, c_all.shape)
 
     def Y(k: int) -> np.ndarray:
         b = blocks[k]
@@ -202,7 +240,11 @@ def fit_frame(train_verts: np.ndarray, reference: np.ndarray | None = None, tol:
     mean = ref.copy()
     it = 0
     n = len(ids)
-    for it in range(1, max_iter + 1):
+
+    def rotations(y: np.ndarray, target: np.ndarray) -> np.ndarray:
+        return kabsch(y, target) if motion == "rigid" else np.broadcast_to(np.eye(3), (len(y), 3, 3))
+
+    for it in range(1, max_iter + 1 if motion == "rigid" else 1):
         total = np.zeros_like(mean)
         for k in range(len(blocks)):
             y = Y(k)
@@ -218,11 +260,12 @@ def fit_frame(train_verts: np.ndarray, reference: np.ndarray | None = None, tol:
     extent = 0.0
     for k in range(len(blocks)):
         y = Y(k)
-        a = np.einsum("bnj,bij->bni", y, kabsch(y, mean))
+        a = np.einsum("bnj,bij->bni", y, rotations(y, mean))
         total += a.sum(axis=0)
         extent = max(extent, float(np.abs(a).max()))
     s_unit = 1.0 / extent
-    frame = Frame(mean=total / n * s_unit, scale=s_unit / unit, iterations=it, fitted_on=fitted_on)
+    frame = Frame(mean=total / n * s_unit, scale=s_unit / unit, iterations=it, fitted_on=fitted_on, motion=motion,
+                  centre=centre)
     rho = np.concatenate([frame.align(np.asarray(V[b]), mode="rigid")[1].relative_size for b in blocks])
     frame.size_range = (float(rho.min()), float(rho.max()))
     return frame

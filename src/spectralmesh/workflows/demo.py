@@ -136,25 +136,3 @@ def run_demo(cfg: DemoConfig) -> Path:
     _say(f"done in {cfg.timings['total'] / 60:.1f} min: {report}")
     return report
 
-
-def timings_table(path: str | Path) -> str:
-    """The markdown table of a measured ``make demo`` (README): ``path`` is a JSON file with
-    ``wall_s`` (the whole command, set-up included), ``setup_s`` (creating .venv and installing)
-    and ``steps`` (the demo's own ``timings.json``: seconds per step, ``first result`` and
-    ``total`` since the demo started)."""
-    from ..errors import SpectralMeshError
-    from ..io.files import read_json
-
-    doc = read_json(path)
-    try:
-        wall, setup, steps = float(doc["wall_s"]), float(doc["setup_s"]), dict(doc["steps"])
-        first = setup + float(steps["first result"])
-    except (KeyError, TypeError, ValueError) as e:
-        raise SpectralMeshError(f"{path}: not a demo timings file ({e})") from None
-    rows = [("set-up (.venv, install)", setup)]
-    rows += [(k, float(v)) for k, v in steps.items() if k not in ("total", "first result")]
-    rows += [("**first result** (closed-form model, its report and the studio command), since the start", first),
-             ("**whole `make demo`**", wall)]
-    lines = ["| step | seconds | minutes |", "|---|---|---|"]
-    lines += [f"| {k} | {v:.1f} | {v / 60:.1f} |" for k, v in rows]
-    return "\n".join(lines) + "\n"

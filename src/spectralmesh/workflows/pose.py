@@ -35,16 +35,20 @@ def dataset_of(model, data: str | Path | None) -> Path:
 
 
 def fit(model_path: str | Path, out: str | Path, data: str | Path | None = None, kind: str = "ridge",
-        seed: int = 0, overwrite: bool = False, log: Callable[[str], None] = print) -> dict:
+        seed: int = 0, overwrite: bool = False, log: Callable[[str], None] = print, feature_set: str = "auto") -> dict:
     """Fit, score and write a pose map; returns its pose_map.json content."""
     from ..apps.model import MeshModel
-    from ..apps.pose import JSON_NAME, KINDS, TENSORS_NAME, fit_pose_map, pose_data
+    from ..apps.pose import FEATURE_SETS, JSON_NAME, KINDS, TENSORS_NAME, auto_features, fit_pose_map, pose_data
     from ..eval.pose import score_pose_map
     from ..io.files import OutputDir
 
     if kind not in KINDS:
         raise SpectralMeshError(f"--kind {kind}: choose from {', '.join(KINDS)}")
+    if feature_set != "auto" and feature_set not in FEATURE_SETS:
+        raise SpectralMeshError(f"--features {feature_set}: choose from auto, {', '.join(FEATURE_SETS)}")
     model = MeshModel.load(model_path)
+    if feature_set == "auto":
+        feature_set = auto_features(model)
     dataset = dataset_of(model, data)
     od = OutputDir(out, overwrite=overwrite, inputs=[model_path, dataset])
     od.check([JSON_NAME, TENSORS_NAME])
@@ -52,12 +56,12 @@ def fit(model_path: str | Path, out: str | Path, data: str | Path | None = None,
         raise SpectralMeshError(f"--out {out}: is an input of this command; choose another folder")
     t0 = time.perf_counter()
     pd = pose_data(model, dataset)
-    log(f"pose map ({kind}) of part {pd.factors['train'].part}: {len(pd.names['train'])} train, "
+    log(f"pose map ({kind}, {feature_set} features) of part {pd.factors['train'].part}: {len(pd.names['train'])} train, "
         f"{len(pd.names['val'])} val, {len(pd.names['test'])} test meshes; codes {model.code_sizes()}")
-    pm = fit_pose_map(model, pd, kind=kind, seed=seed, log=log)
+    pm = fit_pose_map(model, pd, kind=kind, seed=seed, log=log, feature_set=feature_set)
     fit_s = time.perf_counter() - t0
     scores = score_pose_map(pm, model, pd, "test")
-    pm.meta.update(dataset=str(dataset.resolve()), fit_seconds=fit_s, scores=scores)
+    pm.meta.update(dataset=str(dataset.resolve()), fit_seconds=fit_s, scores=scores, frame=model.frame.motion)
     od.mkdir()
     pm.save(od.path)
     for line in score_lines(scores):

@@ -195,6 +195,44 @@ def test_demo_timings_table(tmp_path):
         render(tmp_path, "bad.json", "demo-timings")
 
 
+def test_bands_table(tmp_path):
+    """The band study's tables (kind ``bands``): rows of several results files put together, ordered
+    by preset, number of bands and band set; swaps only of an ict-multi set; presets= filters."""
+    import json
+
+    from tools.docs.doc_tables import render
+
+    groups = ["identity", "expression", "detail"]
+
+    def row(band_set, bands, size, preset):
+        share = {b: {g: 0.1 for g in groups + ["unexplained"]} for b in bands}
+        return {"band_set": band_set, "bands": bands, "preset": preset, "code_sizes": {b: size for b in bands},
+                "test": {"l1_x1e3": 1.0, "dame_x1e2": 2.0, "dihedral_x1e2": 3.0}, "tau_detail": 0.5,
+                "train_seconds": 7.0, "swap": {"groups": groups, "bands": bands, "share": share, "oracle_share": share}}
+
+    for name, rows, multi in (("a", [row([10, 30], ["high", "mid", "low"], 32, "pca"), row([30], ["high", "low"], 32, "pca")],
+                               True), ("b", [row([30], ["high", "low"], 48, "pca"), row([30], ["high", "low"], 32, "quick")],
+                                       True), ("c", [row([30], ["high", "low"], 32, "pca")], False)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "results.json").write_text(json.dumps({"multi_frequency": multi, "presets": ["pca", "quick"],
+                                                                  "rows": rows}))
+    text = render(tmp_path, "a,b", "bands")
+    assert text.startswith("Written by `python -m tools.docs.doc_tables write` from `a/results.json` and `b/results.json`.")
+    lines = [line for line in text.splitlines() if line.startswith("| ") and "---" not in line][1:]
+    assert [line.split(" | ")[:4] for line in lines] == [["| 30", "high, low", "32 + 32", "pca"],
+                                                         ["| 30", "high, low", "48 + 48", "pca"],
+                                                         ["| 10,30", "high, mid, low", "32 + 32 + 32", "pca"],
+                                                         ["| 30", "high, low", "32 + 32", "quick"]]
+    assert "| 10,30 | 32 + 32 + 32 | pca | mid | 0.100 |" in render(tmp_path, "a", "bands", " part=swaps")
+    assert "quick" not in render(tmp_path, "a,b", "bands", " presets=pca")
+    with pytest.raises(SpectralMeshError, match="no band swaps"):
+        render(tmp_path, "c", "bands", " part=swaps")
+    with pytest.raises(SpectralMeshError, match="part='x' is not quality or swaps"):
+        render(tmp_path, "a", "bands", " part=x")
+    with pytest.raises(SpectralMeshError, match="no band-study results"):
+        render(tmp_path, "nowhere", "bands")
+
+
 def test_detail_oracle_table(tmp_path):
     import json
 
@@ -210,3 +248,25 @@ def test_detail_oracle_table(tmp_path):
         render(tmp_path, ".", "detail-oracle")
     with pytest.raises(SpectralMeshError, match="no oracle_"):
         render(tmp_path / "nowhere", ".", "detail-oracle")
+
+
+def test_crease_views_table(tmp_path):
+    """One row per crease-view JSON: the synthesis' fine view per curl and the ceiling's r, rigid rows first."""
+    from tools.docs.doc_tables import render
+
+    def view(c, e, r):
+        return {"plain": {}, "beyond": {}, "fine": {"crease_mm": c, "elsewhere_p95_mm": e, "r": r}}
+
+    for name, frame, r in (("b", "fixed", 0.7), ("a", "rigid", 0.1)):
+        d = {"pose_map": {"kind": "ridge", "features": "world", "frame": frame, "code": {"low": 8, "high": 16},
+                          "train_meshes": 12},
+             "synthesis": {t: view(0.1 * i, 0.05, r) for i, t in enumerate(("0.33", "0.66", "1"), 1)},
+             "ceiling": {"1": view(0.3, 0.1, 0.9)}}
+        (tmp_path / "v").mkdir(exist_ok=True)
+        (tmp_path / "v" / f"{name}.json").write_text(json.dumps(d))
+    lines = render(tmp_path, "v", "crease-views").splitlines()
+    rows = [[x.strip() for x in line.strip("|").split("|")] for line in lines[4:]]
+    assert [r[0] for r in rows] == ["rigid", "fixed"]
+    assert rows[1][1:5] == ["8 + 16", "ridge, world", "12", "0.10 / 0.05, r 0.70"] and rows[1][-1] == "0.90"
+    with pytest.raises(SpectralMeshError, match="no crease-view results"):
+        render(tmp_path, "empty", "crease-views") if (tmp_path / "empty").mkdir() is None else None
