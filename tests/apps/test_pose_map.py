@@ -54,7 +54,7 @@ def test_mlp_pose_map_fits_and_reloads(anny_hands, tmp_path):
     for band in a:
         np.testing.assert_array_equal(a[band], b[band])
     info = pm.meta["mlp"]
-    assert info["val_code_mse"] <= info["val_code_mse_start"]  # never worse than its ridge start
+    assert info["val_weighted_mse"] <= info["val_weighted_mse_start"]  # never worse than its ridge start
     assert "W" in back.arrays and back.feature_set == "local"  # auto on a rigid frame
 
 
@@ -199,6 +199,12 @@ def test_a_fixed_frame_model_gets_the_world_features_by_default(anny_hands, tmp_
     assert "ridge, world features" in capsys.readouterr().out
     doc = json.loads((pose / "pose_map.json").read_text())
     assert doc["feature_set"] == "world" and doc["frame"] == "fixed" and doc["n_features"] == n_world("hand")
+    from spectralmesh.apps.model import MeshModel
+    from spectralmesh.data.meshset import MeshSet
+
+    m = MeshModel.load(model)
+    V = np.asarray(MeshSet.from_folder(anny_hands["data"]).vertices[:3], np.float64)
+    np.testing.assert_allclose(m.to_data_units(m.align(V, mode="rigid")[0]), V, atol=1e-9)  # the rig's own frame
     assert main(["pose", "fit", "--model", str(model), "--features", "spin", "--out", str(tmp_path / "x")]) == 2
     assert "--features: invalid choice" in capsys.readouterr().err and not (tmp_path / "x").exists()
 
@@ -207,3 +213,21 @@ def n_world(part):
     from spectralmesh.apps.pose import n_features
 
     return n_features(part, "world")
+
+
+@requires_anny
+def test_an_mlp_map_with_mismatched_arrays_is_refused(anny_hands, tmp_path):
+    from safetensors.numpy import load_file, save_file
+
+    from spectralmesh.apps.model import MeshModel
+    from spectralmesh.apps.pose import PoseMap, fit_pose_map, pose_data
+    from spectralmesh.errors import SpectralMeshError
+
+    model = MeshModel.load(anny_hands["model"])
+    pm = fit_pose_map(model, pose_data(model, anny_hands["data"]), kind="mlp", mlp_steps=20)
+    pm.save(tmp_path)
+    arrays = load_file(tmp_path / "pose_map.safetensors")
+    for drop, msg in (("b", "array shapes disagree"), ("mlp/b2", "layer 2 does not fit")):
+        save_file({k: v for k, v in arrays.items() if k != drop}, tmp_path / "pose_map.safetensors")
+        with pytest.raises(SpectralMeshError, match=msg):
+            PoseMap.load(tmp_path)

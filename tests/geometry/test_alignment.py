@@ -131,3 +131,18 @@ def test_frame_motion_is_checked(faces12):
         fit_frame(V[:9], motion="spin")
     with pytest.raises(SpectralMeshError, match="needs a finite centre"):
         Frame(mean=V[0], scale=1.0, motion="fixed")
+
+
+def test_fixed_frame_takes_other_units_and_a_shift_for_what_they_are(faces12):
+    """On a fixed frame a mesh in millimetres aligns as the same mesh in metres (auto mode), and a
+    mesh shifted in the same units is not taken for one in other units (rho about its own centroid)."""
+    V, _ = faces12
+    fr = fit_frame(V[:10], motion="fixed")
+    A, pa = fr.align(V[10:], mode="similarity")
+    B, pose = fr.align(V[10:] * 1000.0, mode="auto")
+    assert pose.similarity.all() and np.allclose(pose.relative_size, 1000.0 * pa.relative_size, rtol=1e-12)
+    assert np.abs(B - A).max() < 1e-9  # the same mesh, whatever its units
+    assert not fr.align(V[10:], mode="auto")[1].similarity.any()
+    np.testing.assert_allclose(fr.unalign(B, pose), V[10:] * 1000.0, rtol=1e-12, atol=1e-9)
+    C, p2 = fr.align(V[10:] + np.array([0.05, 0.0, 0.0]) * np.abs(V).max(), mode="auto")
+    assert not p2.similarity.any()

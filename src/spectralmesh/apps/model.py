@@ -257,9 +257,13 @@ class MeshModel:
 
     def to_data_units(self, A: np.ndarray) -> np.ndarray:
         """Model-frame meshes in the training data's units, in the model's orientation (centred on
-        the mean shape's centroid): where ``decode`` writes codes that carry no pose, ``sample``
-        writes by default and ``export`` puts its rig. An affine map (a shift and one scale)."""
-        return (np.asarray(A, dtype=np.float64) - self.frame.mean.mean(axis=0)) / self.frame.scale
+        the mean shape's centroid; on a fixed frame, ``prepare --align fixed``, in the data set's own
+        frame: x = a / s + c0): where ``decode`` writes codes that carry no pose, ``sample`` writes
+        by default and ``export`` puts its rig. An affine map (a shift and one scale)."""
+        A = np.asarray(A, dtype=np.float64)
+        if self.frame.motion == "fixed":
+            return A / self.frame.scale + self.frame.centre
+        return (A - self.frame.mean.mean(axis=0)) / self.frame.scale
 
     def _check_vertices(self, P: np.ndarray) -> np.ndarray:
         P = np.asarray(P, dtype=np.float64)

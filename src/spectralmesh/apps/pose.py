@@ -129,20 +129,22 @@ def n_features(part: str, feature_set: str) -> int:
     return 9 * b + p if feature_set == "local" else 12 * b * (1 + p) + p
 
 
-def decoder_metric(model, z_mean: np.ndarray) -> np.ndarray:
+def decoder_metric(model, z_mean: np.ndarray, step: np.ndarray | None = None) -> np.ndarray:
     """T (c, c) with ||(z - z') T|| = ||decode(z) - decode(z')|| to first order about ``z_mean``:
     T = V S from the SVD J = U S V^T of the decoder's Jacobian (3N, c) there, by central
-    differences of one unit per code element (exact for a linear decoder); S floored at 1e-6 of
+    differences of ``step`` per code element (default 1; the fit passes each element's spread
+    over the training codes; exact for a linear decoder whatever the step); S floored at 1e-6 of
     its largest value so that T is invertible."""
     sizes = model.code_sizes()
     c = len(z_mean)
-    E = np.concatenate([z_mean + np.eye(c), z_mean - np.eye(c)])
+    h = np.ones(c) if step is None else np.asarray(step, dtype=np.float64)
+    E = np.concatenate([z_mean + np.diag(h), z_mean - np.diag(h)])
     codes, s = {}, 0
     for b in model.bands:
         codes[b] = E[:, s:s + sizes[b]]
         s += sizes[b]
     D = np.asarray(model.decode(codes), dtype=np.float64).reshape(2 * c, -1)
-    J = ((D[:c] - D[c:]) / 2.0).T
+    J = ((D[:c] - D[c:]) / (2.0 * h)[:, None]).T
     _, S, Vt = np.linalg.svd(J, full_matrices=False)
     return Vt.T * np.maximum(S, S[0] * 1e-6)
 
@@ -234,8 +236,18 @@ class PoseMap:
         if d != n_features(part, doc.get("feature_set", "local")):
             raise SpectralMeshError(f"{folder / TENSORS_NAME}: {d} features, the {doc.get('feature_set', 'local')} "
                                     f"features of a {part} are {n_features(part, doc.get('feature_set', 'local'))}")
-        if len(arrays["z_mean"]) != c or (kind == "ridge" and arrays["W"].shape != (d, c)):
+        if len(arrays["z_mean"]) != c or ("W" in arrays) != ("b" in arrays) or (
+                "W" in arrays and (arrays["W"].shape != (d, c) or arrays["b"].shape != (c,))):
             raise SpectralMeshError(f"{folder / TENSORS_NAME}: array shapes disagree with {jf}")
+        if kind == "mlp":
+            width, i = d, 0
+            while f"mlp/w{i}" in arrays:
+                w, b = arrays[f"mlp/w{i}"], arrays.get(f"mlp/b{i}")
+                if w.ndim != 2 or w.shape[0] != width or b is None or b.shape != (w.shape[1],):
+                    raise SpectralMeshError(f"{folder / TENSORS_NAME}: the network's layer {i} does not fit")
+                width, i = w.shape[1], i + 1
+            if i == 0 or width != c:
+                raise SpectralMeshError(f"{folder / TENSORS_NAME}: the network does not map {d} features to {c} codes")
         meta = {k: v for k, v in doc.items() if k not in ("format", "version", "kind", "part", "bands", "code_sizes")}
         return cls(kind, part, list(bands), {b: int(sizes[b]) for b in bands}, arrays, meta)
 
@@ -302,12 +314,12 @@ def _fit_mlp(X: np.ndarray, Y: np.ndarray, Xv: np.ndarray, Yv: np.ndarray, seed:
                 best, best_epoch = v, ep
                 best_state = [(lin.weight.detach().numpy().T.copy(), lin.bias.detach().numpy().copy()) for lin in layers]
             if log is not None and ep % (every * 20) == 0:
-                log(f"mlp epoch {ep}: validation code MSE {v:.4f} (best {best:.4f} at {best_epoch})")
+                log(f"mlp epoch {ep}: validation MSE {v:.4f} (best {best:.4f} at {best_epoch})")
     arrays = {}
     for i, (w, b) in enumerate(best_state):
         arrays[f"mlp/w{i}"], arrays[f"mlp/b{i}"] = w, b
     return arrays, {"hidden": list(HIDDEN), "steps": steps, "epochs": epochs, "best_epoch": best_epoch,
-                    "val_code_mse": best, "val_code_mse_start": start, "lr": MLP_LR, "batch": MLP_BATCH}
+                    "val_weighted_mse": best, "val_weighted_mse_start": start, "lr": MLP_LR, "batch": MLP_BATCH}
 
 
 @dataclass
@@ -383,7 +395,7 @@ def fit_pose_map(model, data: PoseData, kind: str = "ridge", seed: int = 0, log=
         if log:
             log(f"ridge: alpha {alpha:g} (validation code MSE {scores[alpha]:.4f})")
     else:
-        T = decoder_metric(model, z_mean)
+        T = decoder_metric(model, z_mean, step=z_std)
         T = T / float(((Z - z_mean) @ T).std())
         Y, Yv = (Z - z_mean) @ T, (data.codes["val"] - z_mean) @ T
         W, b, alpha, _ = _ridge(Xs, Y, Xv, Yv)
@@ -442,8 +454,10 @@ def skinned_like(pm: PoseMap, rest_mesh: np.ndarray, rest_deg: np.ndarray, angle
     mesh of ``phenotype`` (:func:`similarity`), into anny's frame by the part's output rotation,
     then each vertex by ``M_v(angles) M_v(rest)^-1`` (``M_v`` its blended LBS transform), and back.
     ``fit_to``: a model-frame mesh of the pose (the synthesis); the result is then moved rigidly
-    onto it (every mesh of the model frame was aligned by its own rotation, section 4.1, so a bent
-    finger also turns the whole hand a little in that frame)."""
+    onto it. On a rigid frame every mesh was aligned by its own rotation (section 4.1), so a bent
+    finger also turns the whole hand a little in that frame; on a fixed frame
+    (``prepare --align fixed``) the reference is already in place, and the move takes out only
+    whatever rigid offset remains between the synthesis and it."""
     from ..data.anny_rig import rig
 
     r = rig(pm.part)

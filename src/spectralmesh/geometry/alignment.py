@@ -29,7 +29,9 @@ mesh, a = s (x - c0), so the same scale puts the training set into the cube. Tha
 whose meshes already share a frame that means something, such as posed meshes of a rig with its
 root fixed (``data anny``): there a per-mesh rotation would turn the whole hand as a finger bends,
 and what the skinning makes linear in the bones' transforms (docs/data_anny.md) would no longer be.
-``similarity`` and ``auto`` then fit the scale alone (no rotation) about ``c0``.
+``similarity`` and ``auto`` then measure the relative size about each mesh's own centroid (no
+rotation) and take a mesh aligned by similarity as the set's frame in other units,
+a = (s / rho) (x - rho c0).
 """
 from __future__ import annotations
 
@@ -71,10 +73,8 @@ def kabsch(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     return R[0] if single else R
 
 
-def _centred_unit(verts: np.ndarray, what: str = "mesh", centre: np.ndarray | None = None
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(centroids (B,3), centred meshes divided by their extent (B,N,3), extents m (B,)); with
-    ``centre`` (3,) every mesh is centred on it instead of its own centroid."""
+def _centred_unit(verts: np.ndarray, what: str = "mesh") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(centroids (B,3), centred meshes divided by their extent (B,N,3), extents m (B,))."""
     verts = np.asarray(verts, dtype=np.float64)
     if verts.ndim != 3 or verts.shape[2] != 3 or len(verts) == 0:
         raise SpectralMeshError(f"alignment needs vertices (B,N,3), got {verts.shape}")
@@ -83,8 +83,6 @@ def _centred_unit(verts: np.ndarray, what: str = "mesh", centre: np.ndarray | No
     big = np.abs(verts).max(axis=(1, 2))
     big = np.where(big > 0, big, 1.0)
     c = (verts / big[:, None, None]).mean(axis=1) * big[:, None]
-    if centre is not None:
-        c = np.broadcast_to(np.asarray(centre, dtype=np.float64), c.shape).copy()
     Y = verts - c[:, None]
     m = np.abs(Y).max(axis=(1, 2))
     if (m == 0).any():
@@ -156,8 +154,10 @@ class Frame:
             verts = verts[None]
         if verts.shape[1:] != self.mean.shape:
             raise SpectralMeshError(f"{what}: {verts.shape[1]} vertices, the frame has {len(self.mean)}")
-        c, Z, m = _centred_unit(verts, what, None if self.motion == "rigid" else self.centre)
-        R = kabsch(Z, self.mean) if self.motion == "rigid" else np.broadcast_to(np.eye(3), (len(Z), 3, 3)).copy()
+        if self.motion == "fixed":
+            return self._align_fixed(verts, mode, what)
+        c, Z, m = _centred_unit(verts, what)
+        R = kabsch(Z, self.mean)
         Z = np.einsum("bnj,bij->bni", Z, R)
         g = np.einsum("bnc,nc->b", Z, self.mean) / np.einsum("bnc,bnc->b", Z, Z)
         if (g <= 0).any():
@@ -173,6 +173,25 @@ class Frame:
         k = np.where(sim, g, self.scale * m)  # cube units per unit-extent coordinate
         A = Z * k[:, None, None]
         return A, Pose(R, c, k / m, rho, sim)
+
+    def _align_fixed(self, verts: np.ndarray, mode: str, what: str) -> tuple[np.ndarray, Pose]:
+        """:meth:`align` on a fixed frame: a = s (x - c0), no rotation. The relative size rho is
+        measured about each mesh's own centroid (so a shift is not taken for a change of units);
+        a mesh aligned by similarity is taken as the set's frame in other units,
+        a = (s / rho) (x - rho c0), exact for a pure change of units."""
+        c, Z, m = _centred_unit(verts, what)
+        g = np.einsum("bnc,nc->b", Z, self.mean - self.mean.mean(axis=0)) / np.einsum("bnc,bnc->b", Z, Z)
+        if (g <= 0).any():
+            raise SpectralMeshError(f"{what} {int(np.argmax(g <= 0))}: cannot be aligned to the model's mean shape")
+        rho = (self.scale * m) / g
+        lo, hi = self.size_range
+        sim = {"rigid": np.zeros(len(verts), bool), "similarity": np.ones(len(verts), bool)}.get(
+            mode, (rho < lo / SIZE_MARGIN) | (rho > hi * SIZE_MARGIN))
+        unit = np.where(sim, rho, 1.0)  # input units per training unit
+        centres = unit[:, None] * self.centre
+        k = self.scale / unit
+        A = (verts - centres[:, None]) * k[:, None, None]
+        return A, Pose(np.broadcast_to(np.eye(3), (len(verts), 3, 3)).copy(), centres, k, rho, sim)
 
     def unalign(self, aligned: np.ndarray, pose: Pose) -> np.ndarray:
         """Model-frame meshes (B,N,3) -> the input units and poses of ``pose``."""
@@ -212,6 +231,8 @@ def fit_frame(train_verts: np.ndarray, reference: np.ndarray | None = None, tol:
     whole data set); they are read ``chunk`` at a time, so memory stays bounded whatever the set's
     size. reference: (N,3) mesh whose orientation anchors the mean (default: the first mesh).
     """
+    if motion not in MOTIONS:
+        raise SpectralMeshError(f"frame motion {motion!r}: choose from {', '.join(MOTIONS)}")
     V = train_verts
     ids = np.arange(len(V)) if index is None else np.asarray(index, dtype=np.int64)
     if len(ids) == 0:
@@ -224,8 +245,6 @@ def fit_frame(train_verts: np.ndarray, reference: np.ndarray | None = None, tol:
         ms.append(m)
     c_all, m_all = np.concatenate(cs), np.concatenate(ms)
     unit = m_all.max()  # common units, largest extent 1 (overflow-safe)
-    if motion not in MOTIONS:
-        raise SpectralMeshError(f"frame motion {motion!r}: choose from {', '.join(MOTIONS)}")
     centre = None
     if motion == "fixed":
         centre = (c_all / unit).mean(axis=0) * unit
