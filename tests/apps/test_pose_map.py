@@ -231,3 +231,18 @@ def test_an_mlp_map_with_mismatched_arrays_is_refused(anny_hands, tmp_path):
         save_file({k: v for k, v in arrays.items() if k != drop}, tmp_path / "pose_map.safetensors")
         with pytest.raises(SpectralMeshError, match=msg):
             PoseMap.load(tmp_path)
+
+
+def test_ridge_with_its_intercept_matches_lstsq_with_a_column_of_ones():
+    """_ridge's affine map (W, b) at the smallest penalty is least squares with an intercept."""
+    from spectralmesh.apps.pose import _ridge
+
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(200, 6)) + 2.0
+    Y = X @ rng.normal(size=(6, 4)) + np.array([1.0, -2.0, 0.5, 3.0]) + 0.01 * rng.normal(size=(200, 4))
+    W, b, alpha, scores = _ridge(X, Y, X[:20], Y[:20])
+    X1 = np.concatenate([X, np.ones((200, 1))], axis=1)
+    ref = np.linalg.lstsq(X1, Y, rcond=None)[0]
+    assert alpha == min(scores, key=scores.get)
+    W0, b0, _, _ = _ridge(X, Y, X, Y)  # validation = training: the smallest penalty wins
+    np.testing.assert_allclose(X @ W0 + b0, X1 @ ref, atol=1e-5)

@@ -87,6 +87,7 @@ class Rig:
         w = self.model.vertex_bone_weights.cpu().numpy().astype(np.float64)
         self.weights = np.zeros((N, len(self.bones)))  # dense skinning weights (N, B)
         np.add.at(self.weights, (np.repeat(np.arange(N), idx.shape[1]), idx.ravel()), w.ravel())
+        self._rest_motion: tuple[bytes, np.ndarray, np.ndarray] | None = None  # see bone_motion
 
     @property
     def n_vertices(self) -> int:
@@ -143,12 +144,13 @@ class Rig:
         P = np.asarray(phenotypes, dtype=np.float64)
         A = np.asarray(angles_deg, dtype=np.float64)
         key = P.tobytes()
-        if getattr(self, "_rest_poses", (None,))[0] != key:  # the studio asks again and again for one phenotype
-            self._rest_poses = (key, self.rest(P)[1])
-        rest_poses = self._rest_poses[1]
-        bt = self.bone_transforms(np.concatenate([rest_poses, rest_poses]), np.concatenate([A, np.zeros_like(A)]))
-        bt = bt[:, self.posed_index, :3, :4]
-        return (bt[:len(A)] - bt[len(A):]).reshape(len(A), -1)
+        cached = self._rest_motion
+        if cached is None or cached[0] != key:  # the studio asks again and again for one phenotype
+            rest_poses = self.rest(P)[1]
+            at_rest = self.bone_transforms(rest_poses, np.zeros_like(A))[:, self.posed_index, :3, :4]
+            cached = self._rest_motion = (key, rest_poses, at_rest)
+        bt = self.bone_transforms(cached[1], A)[:, self.posed_index, :3, :4]
+        return (bt - cached[2]).reshape(len(A), -1)
 
     def vertex_transforms(self, rest_poses: np.ndarray, angles_deg: np.ndarray) -> np.ndarray:
         """(n, N, 4, 4) each vertex's blended LBS transform sum_j w_vj T_j."""

@@ -163,16 +163,18 @@ class Frame:
         if (g <= 0).any():
             raise SpectralMeshError(f"{what} {int(np.argmax(g <= 0))}: cannot be aligned to the model's mean shape")
         rho = (self.scale * m) / g
-        lo, hi = self.size_range
-        if mode == "rigid":
-            sim = np.zeros(len(verts), bool)
-        elif mode == "similarity":
-            sim = np.ones(len(verts), bool)
-        else:
-            sim = (rho < lo / SIZE_MARGIN) | (rho > hi * SIZE_MARGIN)
+        sim = self._by_similarity(mode, rho)
         k = np.where(sim, g, self.scale * m)  # cube units per unit-extent coordinate
         A = Z * k[:, None, None]
         return A, Pose(R, c, k / m, rho, sim)
+
+    def _by_similarity(self, mode: str, rho: np.ndarray) -> np.ndarray:
+        """Which meshes ``mode`` aligns by similarity: none (rigid), all, or (auto) those whose
+        relative size lies outside the training range widened by :data:`SIZE_MARGIN`."""
+        if mode in ("rigid", "similarity"):
+            return np.full(len(rho), mode == "similarity")
+        lo, hi = self.size_range
+        return (rho < lo / SIZE_MARGIN) | (rho > hi * SIZE_MARGIN)
 
     def _align_fixed(self, verts: np.ndarray, mode: str, what: str) -> tuple[np.ndarray, Pose]:
         """:meth:`align` on a fixed frame: a = s (x - c0), no rotation. The relative size rho is
@@ -184,9 +186,7 @@ class Frame:
         if (g <= 0).any():
             raise SpectralMeshError(f"{what} {int(np.argmax(g <= 0))}: cannot be aligned to the model's mean shape")
         rho = (self.scale * m) / g
-        lo, hi = self.size_range
-        sim = {"rigid": np.zeros(len(verts), bool), "similarity": np.ones(len(verts), bool)}.get(
-            mode, (rho < lo / SIZE_MARGIN) | (rho > hi * SIZE_MARGIN))
+        sim = self._by_similarity(mode, rho)
         unit = np.where(sim, rho, 1.0)  # input units per training unit
         centres = unit[:, None] * self.centre
         k = self.scale / unit
